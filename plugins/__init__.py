@@ -1,0 +1,25 @@
+"""The built-in psmkit plugins.
+
+Each module in :data:`MODULES` defines its classes and a ``register(registry)``
+function; this package's single hook imports and registers them all. The
+package is an ordinary plugin: it is listed in ``psmkit.registry.BUILTIN_PLUGINS``
+and in the ``psmkit`` entry-point group of psmkit's own distribution, exactly
+as a third-party plugin would be (see docs/plugins.md).
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import psmkit
+
+#: Built-in plugin modules, registered in this order.
+MODULES: tuple[str, ...] = ()
+
+
+@psmkit.hookimpl
+def psmkit_register(registry: psmkit.Registry) -> None:
+    """Register every built-in plugin module."""
+    for module_name in MODULES:
+        module = importlib.import_module(f"{__name__}.{module_name}")
+        module.register(registry)

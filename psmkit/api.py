@@ -1,0 +1,329 @@
+"""The Python API: pipelines without Hydra.
+
+The names and defaults match the Hydra configs in ``conf/``::
+
+    demos = psmkit.load_dataset("synthetic", exercise="lateral_raise")
+    trained = psmkit.train(demos)                      # psm + table1 + default learner
+    result = psmkit.reproduce(trained, start=demos[5].q[0], goal=demos[5].q[-1])
+    scores = psmkit.evaluate(trained, demos)           # list of Evaluation
+    trained.save("lateral_raise.psm"); psmkit.load_model("lateral_raise.psm")
+
+A component option (``model``, ``learner``, ``evaluator``, each objective and
+constraint) is a registered name, a dict ``{"name": ..., **options}``, or an
+instance.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from psmkit.demonstration import Demonstration, Trajectory, check_demonstration_set
+from psmkit.errors import ConfigError, DatasetError
+from psmkit.interfaces import (
+    ConstraintSet,
+    Evaluation,
+    Evaluator,
+    LearnedWeights,
+    TrajectoryModel,
+)
+from psmkit.model_io import component_arrays, read_model_files, require_plugin, write_model_files
+from psmkit.registry import Registry, load_registry
+
+__all__ = [
+    "DEFAULTS",
+    "TrainedModel",
+    "load_dataset",
+    "train",
+    "evaluate",
+    "reproduce",
+    "load_model",
+    "training_set",
+]
+
+log = logging.getLogger("psmkit")
+
+#: The defaults of the API, the same as the composed default config.
+DEFAULTS: dict[str, Any] = {
+    "model": {"name": "psm"},
+    "objectives": [
+        {"name": "effort", "desired": "expert"},
+        {"name": "kinetic_energy", "desired": "expert"},
+        {"name": "discomfort", "desired": "expert"},
+        {"name": "direction", "desired": "expert"},
+        {"name": "curvature", "desired": "expert"},
+    ],
+    "learner": {"name": "consistency"},
+    "evaluator": {"name": "psm_penalty"},
+    "constraints": [],
+}
+
+Component = str | Mapping[str, Any] | Any
+
+
+def _split(spec: Component, kind: str) -> tuple[str, dict[str, Any]]:
+    if isinstance(spec, str):
+        return spec, {}
+    if isinstance(spec, Mapping):
+        options = dict(spec)
+        if "name" not in options:
+            raise ConfigError(f"a {kind} given as a mapping needs a 'name' key, got keys {sorted(options)}")
+        return str(options.pop("name")), options
+    raise ConfigError(f"a {kind} must be a registered name, a mapping with 'name', or an instance; got {spec!r}")
+
+
+def _build(registry: Registry, kind: str, spec: Component) -> tuple[Any, dict[str, Any]]:
+    """An instance for ``spec`` and the JSON config that rebuilds it."""
+    base = {
+        "model": TrajectoryModel,
+        "evaluator": Evaluator,
+        "constraint": ConstraintSet,
+    }.get(kind)
+    if base is not None and isinstance(spec, base) or (
+        not isinstance(spec, str | Mapping) and hasattr(spec, "name")
+    ):
+        return spec, {"name": spec.name}
+    name, options = _split(spec, kind)
+    return registry.create(kind, name, **options), {"name": name, **options}
+
+
+def training_set(demos: Sequence[Demonstration]) -> list[Demonstration]:
+    """The demonstrations to learn from: those labelled ``therapist``, or all if none is."""
+    therapist = [d for d in demos if d.label == "therapist"]
+    return therapist if therapist else list(demos)
+
+
+def load_dataset(name: str = "synthetic", *, registry: Registry | None = None, **options: Any) -> list[Demonstration]:
+    """Load a registered dataset; every dropped item is logged and warned about.
+
+    Parameters
+    ----------
+    name : str
+        Dataset plugin (``synthetic``, ``files``, ``uiprmd``, ``c3d``, ...).
+    **options
+        The dataset's options, as in its config file.
+    """
+    registry = registry or load_registry()
+    source = registry.create("dataset", name, **options)
+    demos = source.load()
+    for item in source.dropped:
+        log.warning("dataset %s dropped %s: %s", name, item.name, item.reason)
+    if source.dropped:
+        warnings.warn(
+            f"dataset {name!r} dropped {len(source.dropped)} item(s): "
+            + "; ".join(f"{d.name}: {d.reason}" for d in source.dropped[:5])
+            + (" ..." if len(source.dropped) > 5 else ""),
+            stacklevel=2,
+        )
+    if not demos:
+        raise DatasetError(f"dataset {name!r} with options {options} yielded no demonstrations")
+    return demos
+
+
+@dataclass
+class TrainedModel:
+    """A fitted trajectory model with its learned weights and default evaluator.
+
+    This is what :func:`train` returns and :func:`load_model` restores.
+    """
+
+    model: TrajectoryModel
+    weights: LearnedWeights | None = None
+    evaluator: Evaluator | None = None
+    config: dict[str, Any] = field(default_factory=dict)
+    registry: Registry | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Joint names of the model."""
+        return self.model.joint_names
+
+    def save(self, path: str | Path) -> Path:
+        """Save as plain data (JSON + NPZ) into directory ``path``; return the path."""
+        registry = self.registry or load_registry()
+        arrays: dict[str, np.ndarray] = {}
+        components: dict[str, Any] = {}
+        for role, kind, component in (("model", "model", self.model), ("evaluator", "evaluator", self.evaluator)):
+            if component is None:
+                continue
+            data, meta = component.to_data()
+            registration = registry.registration(kind, component.name)
+            components[role] = {
+                "plugin": component.name,
+                "distribution": registration.distribution,
+                "version": registration.version,
+                "meta": meta,
+            }
+            arrays.update({f"{role}/{key}": value for key, value in data.items()})
+        weights = None
+        if self.weights is not None:
+            weights = {
+                "learner": self.weights.learner,
+                "basis_names": list(self.weights.basis_names),
+                "converged": self.weights.converged,
+                "record": self.weights.record,
+            }
+            arrays["weights/values"] = np.asarray(self.weights.weights, dtype=float)
+        from psmkit import __version__
+
+        metadata = {"psmkit_version": __version__, "components": components, "weights": weights, "config": self.config}
+        return write_model_files(path, metadata, arrays)
+
+
+def load_model(path: str | Path, *, registry: Registry | None = None) -> TrainedModel:
+    """Load a model saved by :meth:`TrainedModel.save`; executes no stored code.
+
+    Raises
+    ------
+    ModelFormatError
+        For a malformed or newer-format file, or a plugin that is not installed.
+    """
+    registry = registry or load_registry()
+    metadata, arrays = read_model_files(path)
+    components = metadata.get("components", {})
+    model_info = components.get("model")
+    if model_info is None:
+        from psmkit.errors import ModelFormatError
+
+        raise ModelFormatError(f"{path}: the file holds no trajectory model")
+    model_cls = require_plugin(registry, "model", model_info["plugin"], path)
+    model = model_cls.from_data(component_arrays(arrays, "model"), model_info["meta"])
+    weights = None
+    if metadata.get("weights"):
+        info = metadata["weights"]
+        weights = LearnedWeights(
+            weights=arrays["weights/values"],
+            basis_names=tuple(info["basis_names"]),
+            learner=info["learner"],
+            record=info.get("record", []),
+            converged=bool(info.get("converged", True)),
+        )
+    evaluator = None
+    if "evaluator" in components:
+        info = components["evaluator"]
+        evaluator_cls = require_plugin(registry, "evaluator", info["plugin"], path)
+        evaluator = evaluator_cls.from_data(component_arrays(arrays, "evaluator"), info["meta"], model=model)
+    return TrainedModel(model, weights, evaluator, metadata.get("config", {}), registry)
+
+
+def train(
+    demos: Sequence[Demonstration],
+    model: Component = DEFAULTS["model"],
+    *,
+    objectives: Sequence[Component] | None = None,
+    learner: Component | None = DEFAULTS["learner"],
+    evaluator: Component | None = DEFAULTS["evaluator"],
+    registry: Registry | None = None,
+    **model_options: Any,
+) -> TrainedModel:
+    """Fit a model, learn its basis weights and fit its default evaluator.
+
+    Parameters
+    ----------
+    demos : sequence of Demonstration
+        Training demonstrations; those labelled ``therapist`` are used if any are.
+    model : name, mapping or instance
+        Trajectory model (default ``psm``); ``model_options`` are passed to it.
+    objectives : sequence, optional
+        Basis-objective families (default: the five of Table I, with expert desired values).
+        Ignored by models without a characteristic space.
+    learner : name, mapping or instance, optional
+        Weight learner (default ``consistency``); None keeps uniform weights.
+    evaluator : name, mapping or instance, optional
+        Default evaluator fitted on the same demonstrations; None for none.
+    """
+    registry = registry or load_registry()
+    training = training_set(demos)
+    check_demonstration_set(training)
+    if isinstance(model, str) and model_options:
+        model = {"name": model, **model_options}
+    elif model_options:
+        raise ConfigError("model options can only be given with a model name")
+    model_obj, model_cfg = _build(registry, "model", model)
+    config: dict[str, Any] = {"model": model_cfg, "training_demonstrations": [d.name for d in training]}
+    log.info("fitting %s on %d demonstrations", model_obj.name, len(training))
+    model_obj.fit(training)
+    weights = None
+    if model_obj.characteristic_space() is not None:
+        specs = DEFAULTS["objectives"] if objectives is None else objectives
+        objective_objs = []
+        config["objectives"] = []
+        for spec in specs:
+            obj, cfg = _build(registry, "objective", spec)
+            objective_objs.append(obj)
+            config["objectives"].append(cfg)
+        problem = model_obj.use_objectives(objective_objs, training)
+        if learner is not None and problem is not None:
+            learner_obj, config["learner"] = _build(registry, "learner", learner)
+            log.info("learning weights with %s", learner_obj.name)
+            weights = learner_obj.learn(problem)
+            model_obj.set_weights(weights)
+    evaluator_obj = None
+    if evaluator is not None:
+        evaluator_obj, config["evaluator"] = _build(registry, "evaluator", evaluator)
+        evaluator_obj.fit(training, model_obj)
+    return TrainedModel(model_obj, weights, evaluator_obj, config, registry)
+
+
+def evaluate(
+    trained: TrainedModel,
+    demos: Sequence[Demonstration],
+    evaluator: Component | None = None,
+    *,
+    registry: Registry | None = None,
+) -> list[Evaluation]:
+    """Score demonstrations with the model's default evaluator, or with ``evaluator``.
+
+    A new ``evaluator`` is fitted on the model's training demonstrations, which
+    must then be passed too (labelled ``therapist``) or the evaluator must be
+    given already fitted.
+    """
+    if evaluator is None:
+        if trained.evaluator is None:
+            raise ConfigError("this model was trained without an evaluator; pass evaluator=...")
+        return trained.evaluator.score_many(list(demos))
+    registry = registry or trained.registry or load_registry()
+    evaluator_obj, _ = _build(registry, "evaluator", evaluator)
+    training = [d for d in demos if d.label == "therapist"]
+    if not training:
+        raise ConfigError(
+            "a new evaluator must be fitted on training demonstrations: include the demonstrations "
+            "labelled 'therapist' in demos"
+        )
+    evaluator_obj.fit(training, trained.model)
+    return evaluator_obj.score_many(list(demos))
+
+
+def reproduce(
+    trained: TrainedModel | TrajectoryModel,
+    start: np.ndarray,
+    goal: np.ndarray | None = None,
+    *,
+    start_velocity: np.ndarray | None = None,
+    goal_velocity: np.ndarray | None = None,
+    constraints: Sequence[Component] = (),
+    registry: Registry | None = None,
+) -> Trajectory:
+    """Reproduce the motion from ``start`` to ``goal`` (joint positions [rad], shape (n,)).
+
+    ``constraints`` are constraint-set names, mappings or instances, e.g.
+    ``[{"name": "phase_velocity_limit", "v_max": 1.414}]``.
+    """
+    model = trained.model if isinstance(trained, TrainedModel) else trained
+    sets = []
+    if constraints:
+        registry = registry or getattr(trained, "registry", None) or load_registry()
+        sets = [_build(registry, "constraint", spec)[0] for spec in constraints]
+    return model.reproduce(
+        np.asarray(start, dtype=float),
+        None if goal is None else np.asarray(goal, dtype=float),
+        start_velocity=start_velocity,
+        goal_velocity=goal_velocity,
+        constraints=sets,
+    )

@@ -1,0 +1,104 @@
+"""Exception types of psmkit.
+
+Every error says what was wrong, with which input, and what to do. They all
+derive from :class:`PsmkitError`, so a caller can catch the library's errors
+apart from programming errors.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "PsmkitError",
+    "DemonstrationError",
+    "NonFiniteValuesError",
+    "NonIncreasingTimeError",
+    "TooFewSamplesError",
+    "DimensionMismatchError",
+    "LooksLikeDegreesError",
+    "PhaseMonotonicityError",
+    "DatasetError",
+    "PluginError",
+    "PluginNotFoundError",
+    "PluginLoadError",
+    "PluginValidationError",
+    "ModelFormatError",
+    "SolverError",
+    "InfeasibleError",
+    "ConfigError",
+    "PluginLoadWarning",
+]
+
+
+class PsmkitError(Exception):
+    """Base class of every error raised by psmkit."""
+
+
+class DemonstrationError(PsmkitError, ValueError):
+    """A demonstration (or a set of them) is not valid input."""
+
+
+class NonFiniteValuesError(DemonstrationError):
+    """A demonstration holds NaN or infinite values."""
+
+
+class NonIncreasingTimeError(DemonstrationError):
+    """A demonstration's time stamps do not strictly increase."""
+
+
+class TooFewSamplesError(DemonstrationError):
+    """A demonstration has too few samples to smooth and differentiate."""
+
+
+class DimensionMismatchError(DemonstrationError):
+    """Arrays, joint names or signals of demonstrations do not agree in shape."""
+
+
+class LooksLikeDegreesError(DemonstrationError):
+    """Joint positions exceed what radians can plausibly hold."""
+
+
+class PhaseMonotonicityError(DemonstrationError):
+    """The phase variable goes backwards on too many samples of a demonstration."""
+
+
+class DatasetError(PsmkitError):
+    """A dataset could not be read, or held nothing usable."""
+
+
+class PluginError(PsmkitError):
+    """Base class of plugin-system errors."""
+
+
+class PluginNotFoundError(PluginError, KeyError):
+    """A name used in a config or a call is not a registered plugin (a usage error)."""
+
+    def __str__(self) -> str:  # KeyError would otherwise quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class PluginLoadError(PluginError):
+    """A plugin distribution failed to import or register (a defect in the plugin)."""
+
+
+class PluginValidationError(PluginError, TypeError):
+    """A registered implementation breaks its kind's contract."""
+
+
+class ModelFormatError(PsmkitError):
+    """A saved model file is malformed, too new, or needs a plugin that is not installed."""
+
+
+class SolverError(PsmkitError, RuntimeError):
+    """A convex solver failed or returned an unusable solution."""
+
+
+class InfeasibleError(SolverError):
+    """The constraints cannot all hold; the message names the constraint sets involved."""
+
+
+class ConfigError(PsmkitError, ValueError):
+    """An option or config value is invalid."""
+
+
+class PluginLoadWarning(UserWarning):
+    """Issued when a third-party plugin fails to load and is skipped."""
