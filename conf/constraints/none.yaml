@@ -1,0 +1,2 @@
+# No constraint sets beyond the model's own structural constraints.
+[]

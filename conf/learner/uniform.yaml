@@ -1,0 +1,2 @@
+# Uniform weights on bases normalised to the expert's mean value.
+name: uniform

@@ -1,0 +1,11 @@
+# Universal Robots UR5 from example-robot-data. The four arm joints drive the
+# first four robot joints; the others are held at their neutral value.
+name: ur5
+source: example_robot_data
+model: ur5
+joint_map:
+  shoulder_abduction: shoulder_pan_joint
+  shoulder_flexion: shoulder_lift_joint
+  shoulder_int_rotation: elbow_joint
+  elbow_flexion: wrist_1_joint
+acceleration_limit: 10.0

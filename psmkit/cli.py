@@ -1,0 +1,392 @@
+"""The ``psmkit`` command line.
+
+::
+
+    psmkit train [OVERRIDES]                  train on a dataset, save the model in the run directory
+    psmkit evaluate model_path=DIR [OVERRIDES] grade a dataset's demonstrations with a saved model
+    psmkit reproduce model_path=DIR [demo_index=N] [constraints=NAME]
+                                              reproduce from a demonstration's start to its goal
+    psmkit run [OVERRIDES]                    the main job: train and grade each exercise, write a report
+    psmkit summarize DIR                      gather the metrics.json files under DIR into one table
+    psmkit plugins [--json]                   list registered plugins, and those that failed to load
+
+``train``, ``evaluate``, ``reproduce`` and ``run`` are Hydra apps composed
+from the config groups in ``conf/`` (installed as the package
+``psmkit_conf``): overrides such as ``model=dmp dataset.exercise=scaption``,
+multirun (``-m learner=consistency,uniform``), ``--cfg job``, ``--help``
+and ``hydra/launcher=joblib`` work as in any Hydra app. Each run writes
+into Hydra's run directory (``outputs/<date>/<time>``, or
+``multirun/<date>/<time>/<job>`` for sweeps). ``summarize`` and ``plugins``
+need no Hydra.
+
+The commands only compose and print: the work is done by
+:mod:`psmkit.runconfig` and :mod:`psmkit.experiments` on plain dicts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from psmkit.errors import PluginLoadWarning, PsmkitError
+
+__all__ = ["main", "CONFIG_PATH", "CONFIG_NAME", "HYDRA_COMMANDS"]
+
+#: Where Hydra finds the config groups: the installed package ``psmkit_conf``.
+CONFIG_PATH = "pkg://psmkit_conf"
+CONFIG_NAME = "config"
+
+USAGE = __doc__.split("::", 1)[1].split("``train``", 1)[0].rstrip()
+
+
+def _console(stderr: bool = False) -> Any:
+    from rich.console import Console
+
+    return Console(stderr=stderr, highlight=False)
+
+
+def _shown(path: Path) -> str:
+    """``path`` relative to the working directory where it lies below it."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+# ------------------------------------------------------------------ Hydra commands
+
+
+def _train(config: dict[str, Any], output_dir: Path, overrides: Sequence[str]) -> None:
+    from rich.table import Table
+
+    from psmkit.api import training_set
+    from psmkit.runconfig import load_dataset_from_config, train_from_config
+
+    console = _console()
+    demos = load_dataset_from_config(config)
+    trained = train_from_config(config, demos)
+    path = trained.save(output_dir / "model")
+    table = Table(title="trained", show_header=False)
+    table.add_row("model", trained.model.name)
+    table.add_row("joints", ", ".join(trained.joint_names))
+    table.add_row("training demonstrations", str(len(training_set(demos))))
+    if trained.weights is not None:
+        table.add_row("weights", f"{len(trained.weights.weights)} bases, learner {trained.weights.learner}")
+    table.add_row("evaluator", trained.evaluator.name if trained.evaluator else "none")
+    console.print(table)
+    console.print(f"model saved to {_shown(path)}")
+    console.print(f"grade with it:  psmkit evaluate model_path={_shown(path)}")
+
+
+def _overrides_group(overrides: Sequence[str], group: str) -> bool:
+    for override in overrides:
+        key = override.split("=", 1)[0].lstrip("+~")
+        if key == group or key.startswith(group + "."):
+            return True
+    return False
+
+
+def _evaluate(config: dict[str, Any], output_dir: Path, overrides: Sequence[str]) -> None:
+    from rich.table import Table
+
+    from psmkit.experiments import auroc, evaluation_rows, write_evaluations
+    from psmkit.runconfig import (
+        evaluate_from_config,
+        load_dataset_from_config,
+        load_model_from_config,
+    )
+
+    console = _console()
+    trained = load_model_from_config(config)
+    demos = load_dataset_from_config(config)
+    evaluations = evaluate_from_config(
+        config, trained, demos, use_config_evaluator=_overrides_group(overrides, "evaluator")
+    )
+    rows = evaluation_rows(evaluations)
+    table = Table(title=f"penalties ({len(rows)} demonstrations)")
+    for column in ("demonstration", "label", "penalty", "top feedback"):
+        table.add_column(column, justify="right" if column == "penalty" else "left")
+    for row in rows:
+        table.add_row(row["demonstration"], row["label"], f"{row['penalty']:.4g}", row["top_feedback"])
+    console.print(table)
+    penalties: dict[str, list[float]] = {}
+    for row in rows:
+        penalties.setdefault(row["label"], []).append(row["penalty"])
+    score = auroc(penalties.get("correct", []), penalties.get("erroneous", []))
+    if score is not None:
+        console.print(f"AUROC correct vs erroneous: {score:.3f}")
+    csv_path, json_path = write_evaluations(evaluations, output_dir, rows)
+    console.print(f"wrote {_shown(csv_path)} and {_shown(json_path)}")
+
+
+def _reproduce(config: dict[str, Any], output_dir: Path, overrides: Sequence[str]) -> None:
+    import numpy as np
+
+    from psmkit.experiments import write_trajectory_csv
+    from psmkit.runconfig import (
+        load_dataset_from_config,
+        load_model_from_config,
+        reproduce_from_config,
+    )
+
+    console = _console()
+    trained = load_model_from_config(config)
+    demos = load_dataset_from_config(config)
+    trajectory, demo = reproduce_from_config(config, trained, demos)
+    path = write_trajectory_csv(trajectory, output_dir / "trajectory.csv")
+    goal_error = float(np.max(np.abs(trajectory.q[-1] - demo.q[-1])))
+    constraints = ", ".join(c["name"] for c in config.get("constraints") or []) or "none"
+    console.print(
+        f"reproduced {demo.name!r} (start and goal from demo_index={config.get('demo_index', 0)}) "
+        f"with constraints: {constraints}"
+    )
+    console.print(
+        f"duration {trajectory.duration:.3f} s (demonstration {demo.duration:.3f} s), "
+        f"{len(trajectory.t)} samples, largest final joint error {goal_error:.4g} rad"
+    )
+    console.print(f"trajectory written to {_shown(path)}")
+
+
+def _run(config: dict[str, Any], output_dir: Path, overrides: Sequence[str]) -> None:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.table import Table
+
+    from psmkit.experiments import METRICS_FILE, REPORT_FILE, run_experiment
+
+    console = _console()
+    with Progress(
+        TextColumn("[progress.description]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(),
+        console=console,
+    ) as progress:
+        task = progress.add_task("psmkit run: starting", total=None)
+
+        def report(description: str, completed: int, total: int) -> None:
+            progress.update(task, description=description, completed=completed, total=total)
+
+        metrics = run_experiment(config, output_dir, progress=report)
+    labels = metrics["labels"]
+    table = Table(title=f"psmkit run {metrics['experiment']}: AUROC {labels['negative']} vs {labels['positive']}")
+    for column in ("exercise", "AUROC", f"mean penalty {labels['negative']}", f"mean penalty {labels['positive']}", "train [s]"):
+        table.add_column(column, justify="left" if column == "exercise" else "right")
+    for exercise, result in metrics["exercises"].items():
+        means = result["mean_penalty"]
+        table.add_row(
+            exercise,
+            "n/a" if result["auroc"] is None else f"{result['auroc']:.3f}",
+            f"{means.get(labels['negative'], float('nan')):.4g}",
+            f"{means.get(labels['positive'], float('nan')):.4g}",
+            f"{result['timings_s']['train']:.2f}",
+        )
+    console.print(table)
+    mean = metrics["mean_auroc"]
+    console.print(f"mean AUROC {'n/a' if mean is None else f'{mean:.3f}'}")
+    console.print(f"report: {_shown(output_dir / REPORT_FILE)}  metrics: {_shown(output_dir / METRICS_FILE)}")
+
+
+HydraTask = Callable[[dict[str, Any], Path, Sequence[str]], None]
+
+#: The Hydra apps, by subcommand.
+HYDRA_COMMANDS: dict[str, HydraTask] = {
+    "train": _train,
+    "evaluate": _evaluate,
+    "reproduce": _reproduce,
+    "run": _run,
+}
+
+
+def _hydra_app(command: str) -> Callable[[], Any]:
+    import hydra
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+    from omegaconf import DictConfig, OmegaConf
+
+    work = HYDRA_COMMANDS[command]
+
+    def task(cfg: DictConfig) -> None:
+        runtime = HydraConfig.get()
+        config = OmegaConf.to_container(cfg, resolve=True)
+        assert isinstance(config, dict)
+        try:
+            work(config, Path(runtime.runtime.output_dir), list(runtime.overrides.task))
+        except PsmkitError as error:
+            if runtime.mode == RunMode.MULTIRUN:
+                raise  # Hydra reports the failing job of a sweep
+            _console(stderr=True).print(f"[red]psmkit {command}: {type(error).__name__}:[/red] {error}")
+            raise SystemExit(1) from error
+
+    return hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name=CONFIG_NAME)(task)
+
+
+def _run_hydra(command: str, argv: list[str]) -> int:
+    try:
+        app = _hydra_app(command)
+    except ImportError as error:
+        print(f"psmkit {command} needs Hydra ({error}); install it: pip install hydra-core", file=sys.stderr)
+        return 2
+    arguments = list(argv)
+    if not any(a.startswith("hydra.job.name=") for a in arguments):
+        arguments.insert(0, f"hydra.job.name={command}")
+    saved_argv = sys.argv
+    sys.argv = [f"psmkit {command}", *arguments]
+    try:
+        app()
+    except SystemExit as stop:
+        code = stop.code
+        return code if isinstance(code, int) else (0 if code is None else 1)
+    finally:
+        sys.argv = saved_argv
+    return 0
+
+
+# ------------------------------------------------------------------ plain commands
+
+
+def _plugins(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(
+        prog="psmkit plugins",
+        description="List every registered plugin by kind, with its distribution and version, "
+        "and every plugin that failed to load.",
+    )
+    parser.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    options = parser.parse_args(argv)
+    from psmkit.registry import KINDS, load_registry
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PluginLoadWarning)  # failures are listed below instead
+        registry = load_registry()
+    registrations = registry.registrations()
+    if options.json:
+        document = {
+            "plugins": [
+                {
+                    "kind": r.kind,
+                    "name": r.name,
+                    "class": f"{r.cls.__module__}.{r.cls.__qualname__}",
+                    "plugin": r.plugin,
+                    "distribution": r.distribution,
+                    "version": r.version,
+                    "builtin": r.builtin,
+                }
+                for r in registrations
+            ],
+            "failures": [vars(f) for f in registry.failures],
+        }
+        print(json.dumps(document, indent=2))
+        return 0
+    from rich.table import Table
+
+    console = _console()
+    table = Table(title=f"{len(registrations)} registered plugins", title_justify="left")
+    for column in ("kind", "name", "class", "distribution", "version", "plugin"):
+        table.add_column(column)
+    for kind in KINDS:
+        entries = registry.registrations(kind)
+        for r in entries:
+            where = f"{r.cls.__module__}.{r.cls.__qualname__}"
+            table.add_row(kind, r.name, where, r.distribution or "-", r.version or "-", r.plugin)
+        if not entries:
+            table.add_row(kind, "(none)", "", "", "", "")
+        table.add_section()
+    console.print(table)
+    if registry.failures:
+        table = Table(title=f"failed to load ({len(registry.failures)})", title_justify="left", style="red")
+        for column in ("plugin", "distribution", "version", "error"):
+            table.add_column(column)
+        for failure in registry.failures:
+            table.add_row(failure.plugin, failure.distribution or "-", failure.version or "-", failure.error)
+        console.print(table)
+    else:
+        console.print("no plugin failed to load")
+    return 0
+
+
+def _summarize(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(
+        prog="psmkit summarize",
+        description="Gather the metrics.json files of `psmkit run` jobs under DIR (e.g. a multirun "
+        "directory) into one table, printed and written to DIR/summary.csv.",
+    )
+    parser.add_argument("directory", type=Path, help="a run or multirun directory")
+    options = parser.parse_args(argv)
+    import yaml
+    from rich.table import Table
+
+    directory: Path = options.directory
+    found = sorted(directory.rglob("metrics.json"))
+    if not found:
+        print(f"psmkit summarize: no metrics.json under {directory}; run `psmkit run` (or `psmkit run -m ...`) first", file=sys.stderr)
+        return 1
+    rows: list[dict[str, Any]] = []
+    exercises: list[str] = []
+    for path in found:
+        metrics = json.loads(path.read_text())
+        overrides_file = path.parent / ".hydra" / "overrides.yaml"
+        overrides = yaml.safe_load(overrides_file.read_text()) if overrides_file.is_file() else []
+        row: dict[str, Any] = {
+            "run": str(path.parent.relative_to(directory)) if path.parent != directory else ".",
+            "overrides": " ".join(overrides or []),
+            "mean_auroc": metrics.get("mean_auroc"),
+        }
+        for exercise, result in metrics.get("exercises", {}).items():
+            row[f"auroc_{exercise}"] = result.get("auroc")
+            if exercise not in exercises:
+                exercises.append(exercise)
+        rows.append(row)
+    columns = ["run", "overrides", "mean_auroc", *(f"auroc_{e}" for e in exercises)]
+    table = Table(title=f"{len(rows)} runs under {directory}")
+    for column in columns:
+        table.add_column(column, justify="left" if column in ("run", "overrides") else "right")
+    for row in rows:
+        table.add_row(*("n/a" if row.get(c) is None else f"{row[c]:.3f}" if isinstance(row[c], float) else str(row[c]) for c in columns))
+    _console().print(table)
+    out = directory / "summary.csv"
+    with out.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
+    print(f"wrote {out}")
+    return 0
+
+
+PLAIN_COMMANDS: dict[str, Callable[[list[str]], int]] = {"plugins": _plugins, "summarize": _summarize}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``psmkit`` command line; return the exit code.
+
+    ``argv`` defaults to ``sys.argv[1:]``; its first item is the subcommand.
+    """
+    arguments = list(sys.argv[1:] if argv is None else argv)
+    if not arguments or arguments[0] in ("-h", "--help", "help"):
+        print("usage:" + USAGE + "\n\nRun `psmkit COMMAND --help` for a command's options.")
+        return 0 if arguments else 2
+    if arguments[0] == "--version":
+        from psmkit import __version__
+
+        print(f"psmkit {__version__}")
+        return 0
+    command, rest = arguments[0], arguments[1:]
+    if command in PLAIN_COMMANDS:
+        try:
+            return PLAIN_COMMANDS[command](rest)
+        except SystemExit as stop:  # argparse
+            return stop.code if isinstance(stop.code, int) else 1
+    if command in HYDRA_COMMANDS:
+        return _run_hydra(command, rest)
+    known = ", ".join([*HYDRA_COMMANDS, *PLAIN_COMMANDS])
+    print(f"psmkit: unknown command {command!r}; commands are {known}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":  # python -m psmkit.cli
+    sys.exit(main())
+
