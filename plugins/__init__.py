@@ -14,7 +14,7 @@ import importlib
 import psmkit
 
 #: Built-in plugin modules, registered in this order.
-MODULES: tuple[str, ...] = ()
+MODULES: tuple[str, ...] = ("psm", "table1", "phase_velocity", "learners", "synthetic")
 
 
 @psmkit.hookimpl

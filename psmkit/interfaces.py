@@ -30,7 +30,6 @@ import numpy as np
 from psmkit.demonstration import Demonstration, Trajectory
 
 __all__ = [
-    "KINDS",
     "Controller",
     "TrajectoryModel",
     "CharacteristicSpace",
@@ -157,7 +156,29 @@ class CharacteristicSpace(ABC):
     def expert_values(
         self, demo: Demonstration, characteristic: str, dim: int | None, x: np.ndarray
     ) -> np.ndarray:
-        """A demonstration's own characteristic at phases ``x``, shape (len(x),)."""
+        """A demonstration's own characteristic at phases ``x``, shape (len(x),).
+
+        Outside the demonstration's own phase range it is treated as resting at
+        its end point (position held, derivatives and speed zero).
+        """
+
+    @abstractmethod
+    def segment_domain(
+        self,
+        segment: int,
+        demo: Demonstration | None = None,
+        domain: tuple[float, float] | None = None,
+    ) -> tuple[float, float]:
+        """Integration interval of a segment's bases.
+
+        With ``domain`` the segment is clipped to it; else with ``demo`` to that
+        demonstration's own phase range; else to the bound start/goal context.
+        The first and last segment extend past the cut points to the interval's ends.
+        """
+
+    @abstractmethod
+    def desired(self, basis: Basis, x: np.ndarray) -> np.ndarray:
+        """The desired value ``v(x)`` of a basis at phases ``x``, shape (len(x),)."""
 
 
 @dataclass(frozen=True)
@@ -192,8 +213,21 @@ class BasisObjective(_Named, ABC):
         """Fix desired values from training demonstrations; return this family's bases."""
 
     @abstractmethod
-    def expert_value(self, basis: Basis, space: CharacteristicSpace, demo: Demonstration) -> float:
-        """``J^e_b(d)``: the basis integral over the demonstration's own characteristic."""
+    def expert_value(
+        self,
+        basis: Basis,
+        space: CharacteristicSpace,
+        demo: Demonstration,
+        domain: tuple[float, float] | None = None,
+    ) -> float:
+        """``J^e_b(d)``: the basis integral over the demonstration's own characteristic.
+
+        ``domain`` overrides the integration range (default: the demonstration's own).
+        """
+
+    def desired_values(self, basis: Basis, x: np.ndarray) -> np.ndarray:
+        """``v(x)`` for one of this family's bases at phases ``x``, shape (len(x),)."""
+        return np.zeros(np.shape(x))
 
     def model_quadratic(
         self, basis: Basis, space: CharacteristicSpace

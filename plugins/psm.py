@@ -1,0 +1,710 @@
+"""Trajectory-model plugin ``psm``: the Phase Space Model.
+
+A PSM represents a motion in eigenvector coordinates ``q' = q @ V`` as a
+function of the phase ``x = q'_1``: the lateral coordinates are piecewise
+polynomials of x (``order`` coefficients per segment, C2 at interior cut
+points), the phase acceleration ``u(x)`` is piecewise linear, and the
+kinetic energy ``xdot^2(x)`` follows from it. For given basis weights, start
+and goal, the optimal PSM is one QP (see :mod:`psmkit.convex`); the
+closed-loop controller
+
+    qdd = V (qdd_hat(x) + P (q_hat(x) - q') + D (qd_hat(x) - qd'))
+
+is evaluated at the *measured* phase, so a pushed or paused arm resumes
+without re-indexing time. Once the phase reaches the goal, a critically
+damped PD on the goal pose brings the arm to rest there.
+
+Options (``conf/model/psm.yaml``)
+---------------------------------
+n_cut_points : int, default 6 (5 segments)
+order : int, default 4 (cubic lateral polynomials)
+stiffness, damping : float, default 100 and 20 (P and D per axis)
+control_rate : float, default 1000 Hz
+positivity_points : int, default 40 per segment (``xdot^2 >= min_energy`` checked there)
+solver : "proxqp" (default), "osqp" or "clarabel"
+min_energy : float, default 1e-4 rad^2/s^2 (the eps of ``xdot^2 >= eps``)
+"""
+
+from __future__ import annotations
+
+import bisect
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from psmkit_plugins.psm_space import PSMSpace
+
+from psmkit.convex import SOLVERS, WeightedQP
+from psmkit.demonstration import Demonstration, Trajectory, check_demonstration_set
+from psmkit.errors import ConfigError, InfeasibleError
+from psmkit.interfaces import (
+    Basis,
+    BasisObjective,
+    ConstraintSet,
+    LearnedWeights,
+    LinearConstraints,
+    TrajectoryModel,
+)
+from psmkit.objectives import segment_quadrature
+from psmkit.phase import PhaseTransform
+
+__all__ = ["PhaseSpaceModel", "PSMPlan", "PSMController", "PSMWeightProblem", "register"]
+
+#: Below this phase speed [rad/s] a start counts as at rest (no direction constraint).
+REST_SPEED = 0.05
+
+
+def _stack(blocks: Sequence[LinearConstraints], n_params: int, source: str) -> LinearConstraints:
+    blocks = [b for b in blocks if b.A.shape[0]]
+    if not blocks:
+        return LinearConstraints(np.zeros((0, n_params)), np.zeros(0), np.zeros(0), [], source)
+    return LinearConstraints(
+        np.vstack([b.A for b in blocks]),
+        np.concatenate([b.lower for b in blocks]),
+        np.concatenate([b.upper for b in blocks]),
+        [label for b in blocks for label in b.labels],
+        source,
+    )
+
+
+class PSMPlan:
+    """The optimal PSM for one context, evaluated at any phase.
+
+    Attributes
+    ----------
+    p : (P,) parameters. x_start, x_goal : phase range. knots : (S + 1,) u at the cut points.
+    coefficients : (n - 1, S, order) lateral polynomial coefficients.
+    """
+
+    def __init__(self, space: PSMSpace, p: np.ndarray, info: dict[str, Any]) -> None:
+        context = space.context
+        assert context is not None
+        self.space = space
+        self.p = p
+        self.info = info
+        self.x_start = context.x_start
+        self.x_goal = context.x_goal
+        self.energy_start = context.energy_start
+        self.cut_points = space.cut_points
+        self.widths = np.diff(self.cut_points)
+        self.knots = p[: space.n_timing]
+        self.coefficients = p[space.n_timing :].reshape(space.n_lateral, space.n_segments, space.order)
+        self._cuts = list(self.cut_points[1:-1])
+        segment_integrals = 0.5 * self.widths * (self.knots[:-1] + self.knots[1:])
+        self._U_cut = np.concatenate([[0.0], np.cumsum(segment_integrals)])
+        self._U_start = self._integral(self.x_start)
+        self.V = space.transform.V
+
+    def _segment(self, x: float) -> tuple[int, float]:
+        j = bisect.bisect_right(self._cuts, x)
+        return j, (x - self.cut_points[j]) / self.widths[j]
+
+    def _integral(self, x: float) -> float:
+        j, tau = self._segment(x)
+        u0, u1 = self.knots[j], self.knots[j + 1]
+        return float(self._U_cut[j] + self.widths[j] * (u0 * tau + 0.5 * (u1 - u0) * tau * tau))
+
+    def effort(self, x: float) -> float:
+        """Planned phase acceleration u(x) [rad/s^2]."""
+        j, tau = self._segment(x)
+        return float((1 - tau) * self.knots[j] + tau * self.knots[j + 1])
+
+    def energy(self, x: float) -> float:
+        """Planned ``xdot^2`` at phase x [rad^2/s^2]."""
+        return self.energy_start + 2.0 * (self._integral(x) - self._U_start)
+
+    def lateral(self, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Lateral positions, directions and curvatures at x, each shape (n - 1,)."""
+        j, tau = self._segment(x)
+        coeffs = self.coefficients[:, j, :]
+        order = coeffs.shape[1]
+        powers = tau ** np.arange(order)
+        d = np.arange(order)
+        value = coeffs @ powers
+        slope = coeffs[:, 1:] @ (d[1:] * powers[:-1]) / self.widths[j]
+        bend = coeffs[:, 2:] @ (d[2:] * (d[2:] - 1) * powers[:-2]) / self.widths[j] ** 2 if order > 2 else np.zeros(len(value))
+        return value, slope, bend
+
+    def reference(self, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Planned position, velocity and acceleration in phase coordinates at phase x, each (n,)."""
+        energy = max(self.energy(x), 0.0)
+        speed = np.sqrt(energy)
+        u = self.effort(x)
+        value, slope, bend = self.lateral(x)
+        position = np.concatenate([[x], value])
+        velocity = np.concatenate([[speed], slope * speed])
+        acceleration = np.concatenate([[u], bend * energy + slope * u])
+        return position, velocity, acceleration
+
+    def path(self, x: np.ndarray) -> np.ndarray:
+        """Joint positions along the planned path at phases x, shape (len(x), n)."""
+        phase = np.array([np.concatenate([[xi], self.lateral(float(xi))[0]]) for xi in x])
+        return self.space.transform.from_phase(phase)
+
+    def timing(self, points: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+        """Planned time as a function of phase: ``(x, t)``, each shape (points,).
+
+        ``t = integral dx / xdot`` with ``2 dx / (sqrt(E_k) + sqrt(E_{k+1}))``,
+        exact for piecewise-linear E and finite at rest.
+        """
+        x = np.linspace(self.x_start, self.x_goal, points)
+        speed = np.sqrt(np.maximum([self.energy(float(xi)) for xi in x], 0.0))
+        steps = 2.0 * np.diff(x) / np.maximum(speed[:-1] + speed[1:], 1e-12)
+        return x, np.concatenate([[0.0], np.cumsum(steps)])
+
+    @property
+    def duration(self) -> float:
+        """Planned duration [s] from start to goal phase."""
+        return float(self.timing()[1][-1])
+
+    @property
+    def goal_pose(self) -> np.ndarray:
+        """The planned pose at the goal phase, shape (n,)."""
+        return self.path(np.array([self.x_goal]))[0]
+
+
+class PSMController:
+    """The closed-loop, time-invariant PSM control law ``(q, qd) -> qdd``.
+
+    Parameters
+    ----------
+    plan : PSMPlan
+    stiffness, damping : float
+        P and D of the phase-indexed feedback, per axis [1/s^2], [1/s].
+    goal : array, shape (n,), optional
+        Pose the terminal law holds once the phase reaches the goal (default: the plan's end pose).
+    terminal_stiffness : float, optional
+        Stiffness of the critically damped terminal PD (default 4x ``stiffness``).
+    """
+
+    def __init__(
+        self,
+        plan: PSMPlan,
+        stiffness: float,
+        damping: float,
+        goal: np.ndarray | None = None,
+        terminal_stiffness: float | None = None,
+    ) -> None:
+        self.plan = plan
+        self.stiffness = float(stiffness)
+        self.damping = float(damping)
+        self.goal = plan.goal_pose if goal is None else np.asarray(goal, dtype=float)
+        self.terminal_stiffness = 4.0 * self.stiffness if terminal_stiffness is None else float(terminal_stiffness)
+        self.terminal_damping = 2.0 * np.sqrt(self.terminal_stiffness)  # critically damped: no overshoot
+        self.V = plan.V
+        self.terminal = False
+        # Ending at rest, the phase feedback stalls where D sqrt(xdot^2(x)) balances the braking
+        # feedforward u_F: |u_F| / (2 D^2) short of the goal. Hand over to the terminal law
+        # before that point (twice the distance), so the goal is always reached.
+        u_goal = plan.effort(plan.x_goal)
+        at_rest = plan.energy(plan.x_goal) < 1e-9
+        self.handover_phase = plan.x_goal - (max(-u_goal, 0.0) / self.damping**2 if at_rest else 0.0)
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        q_phase = q @ self.V
+        qd_phase = qd @ self.V
+        x = float(q_phase[0])
+        if self.terminal or x >= self.handover_phase:
+            self.terminal = True
+            return self.terminal_stiffness * (self.goal - q) - self.terminal_damping * qd
+        position, velocity, acceleration = self.plan.reference(max(x, self.plan.x_start))
+        position[0] = x
+        command = acceleration + self.stiffness * (position - q_phase) + self.damping * (velocity - qd_phase)
+        return self.V @ command
+
+
+def rollout(
+    controller: PSMController,
+    q0: np.ndarray,
+    qd0: np.ndarray,
+    control_rate: float,
+    max_time: float,
+    settle_tolerance: float = 1e-4,
+    rest_speed: float = 1e-2,
+    push: tuple[float, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """Run the controller on a double integrator with zero-order hold at ``control_rate``.
+
+    The plant update ``q += qd dt + qdd dt^2 / 2, qd += qdd dt`` is exact for a
+    held acceleration. Stops once the terminal law holds the goal within
+    ``settle_tolerance`` rad with every joint slower than ``rest_speed`` rad/s, or at ``max_time``.
+    ``push = (time, velocity change)`` applies an impulse, for disturbance tests.
+
+    Returns t (T,), q, qd, qdd (T, n) and whether the arm settled at the goal.
+    """
+    dt = 1.0 / control_rate
+    steps = int(np.ceil(max_time * control_rate))
+    q = np.array(q0, dtype=float)
+    qd = np.array(qd0, dtype=float)
+    ts, qs, qds, qdds = [], [], [], []
+    push_step = None if push is None else int(round(push[0] * control_rate))
+    settled = False
+    for k in range(steps + 1):
+        if k == push_step:
+            qd = qd + push[1]
+        qdd = controller(q, qd)
+        ts.append(k * dt)
+        qs.append(q.copy())
+        qds.append(qd.copy())
+        qdds.append(qdd)
+        if controller.terminal and np.max(np.abs(controller.goal - q)) < settle_tolerance and np.max(np.abs(qd)) < rest_speed:
+            settled = True
+            break
+        q = q + qd * dt + 0.5 * qdd * dt * dt
+        qd = qd + qdd * dt
+    return np.array(ts), np.array(qs), np.array(qds), np.array(qdds), settled
+
+
+class PhaseSpaceModel(TrajectoryModel):
+    """The Phase Space Model (see the module docstring for the options)."""
+
+    name = "psm"
+
+    def __init__(
+        self,
+        n_cut_points: int = 6,
+        order: int = 4,
+        stiffness: float = 100.0,
+        damping: float = 20.0,
+        control_rate: float = 1000.0,
+        positivity_points: int = 40,
+        solver: str = "proxqp",
+        min_energy: float = 1e-4,
+        max_backward_fraction: float = 0.1,
+        settle_tolerance: float = 5e-4,
+        terminal_stiffness: float | None = None,
+        verify_points: int = 200,
+    ) -> None:
+        if solver not in SOLVERS:
+            raise ConfigError(f"psm: unknown solver {solver!r}; choose one of {sorted(SOLVERS)}")
+        for label, value in (("stiffness", stiffness), ("damping", damping), ("control_rate", control_rate), ("min_energy", min_energy)):
+            if not value > 0:
+                raise ConfigError(f"psm: {label} must be positive, got {value}")
+        if positivity_points < 2 or verify_points < positivity_points:
+            raise ConfigError("psm: positivity_points must be >= 2 and verify_points >= positivity_points")
+        self.options = dict(
+            n_cut_points=int(n_cut_points), order=int(order), stiffness=float(stiffness), damping=float(damping),
+            control_rate=float(control_rate), positivity_points=int(positivity_points), solver=solver,
+            min_energy=float(min_energy), max_backward_fraction=float(max_backward_fraction),
+            settle_tolerance=float(settle_tolerance), verify_points=int(verify_points),
+            terminal_stiffness=None if terminal_stiffness is None else float(terminal_stiffness),
+        )
+        self.space: PSMSpace | None = None
+        self.bases: list[Basis] = []
+        self.weights: np.ndarray | None = None
+        self.weights_learner = ""
+        self.mean_goal: np.ndarray | None = None
+        self.mean_goal_phase = 0.0
+
+    # -- fitting ------------------------------------------------------------------------
+    def fit(self, demos: Sequence[Demonstration]) -> PhaseSpaceModel:
+        self.joint_names = check_demonstration_set(demos)
+        if len(self.joint_names) < 2:
+            raise ConfigError("the psm needs at least 2 joints (one phase and one lateral coordinate)")
+        transform = PhaseTransform.fit(
+            demos, n_cut_points=self.options["n_cut_points"], max_backward_fraction=self.options["max_backward_fraction"]
+        )
+        self.space = PSMSpace(transform, self.options["order"])
+        profiles = [transform.profile(d) for d in demos]
+        self.mean_goal = np.mean([d.q_smooth[p.stop - 1] for d, p in zip(demos, profiles)], axis=0)
+        self.mean_goal_phase = float(np.mean([p.x[-1] for p in profiles]))
+        self.bases, self.weights = [], None
+        return self
+
+    def _require_space(self) -> PSMSpace:
+        if self.space is None:
+            raise ConfigError("the psm is not fitted: call fit(demos) (or psmkit.train) first")
+        return self.space
+
+    def characteristic_space(self) -> PSMSpace | None:
+        return self.space
+
+    def use_objectives(self, objectives: Sequence[BasisObjective], demos: Sequence[Demonstration]) -> PSMWeightProblem:
+        space = self._require_space()
+        if not objectives:
+            raise ConfigError("the psm needs at least one basis objective")
+        pairs = [(family, basis) for family in objectives for basis in family.fit(space, demos)]
+        names = [b.name for _, b in pairs]
+        if len(set(names)) != len(names):
+            raise ConfigError("two objective families produce bases with the same name; list each objective once")
+        grid = space.desired_grid()
+        tables = {basis.name: family.desired_values(basis, grid) for family, basis in pairs}
+        timing = [b.name for _, b in pairs if b.characteristic in ("effort", "kinetic_energy")]
+        space.set_desired(grid, tables, timing)
+        self.bases = [b for _, b in pairs]
+        self._families = pairs
+        problem = PSMWeightProblem(self, pairs, list(demos))
+        self.weights = problem.normalising_weights()
+        self.weights_learner = "normalised"
+        return problem
+
+    def set_weights(self, weights: LearnedWeights) -> None:
+        index = {b.name: k for k, b in enumerate(self.bases)}
+        values = np.zeros(len(self.bases))
+        for name, value in zip(weights.basis_names, weights.weights):
+            if name not in index:
+                raise ConfigError(f"learned weight for unknown basis {name!r}")
+            values[index[name]] = value
+        self.weights = values
+        self.weights_learner = weights.learner
+
+    # -- optimisation -------------------------------------------------------------------
+    def bind(self, start: np.ndarray, start_velocity: np.ndarray, x_goal: float) -> PSMSpace:
+        """The space bound to a start state and goal phase."""
+        space = self._require_space()
+        x_start = float(space.transform.phase(start))
+        if x_goal <= x_start:
+            raise InfeasibleError(
+                f"the goal lies at phase {x_goal:.4g}, not after the start at {x_start:.4g}; "
+                "the PSM moves forward in phase only"
+            )
+        xdot = float(space.transform.phase(start_velocity))
+        return space.bound(x_start, x_goal, max(xdot, 0.0) ** 2)
+
+    def structural_constraints(
+        self,
+        space: PSMSpace,
+        start: np.ndarray,
+        start_velocity: np.ndarray,
+        goal: np.ndarray | None,
+        goal_velocity: np.ndarray | None,
+        positivity: np.ndarray,
+    ) -> LinearConstraints:
+        """C2 continuity, start (and goal) state and ``xdot^2 >= min_energy`` at the phases ``positivity``."""
+        context = space.context
+        P, S, order = space.n_params, space.n_segments, space.order
+        rows, lower, upper, labels = [], [], [], []
+
+        def add(row: np.ndarray, low: float, high: float, label: str) -> None:
+            rows.append(row)
+            lower.append(low)
+            upper.append(high)
+            labels.append(label)
+
+        derivatives = min(order - 1, 2)
+        widths = np.diff(space.cut_points)
+        for dim in range(space.n_lateral):
+            for j in range(S - 1):
+                for derivative in range(derivatives + 1):
+                    row = np.zeros(P)
+                    d = np.arange(order)
+                    factor = np.ones(order)
+                    for k in range(derivative):
+                        factor = factor * np.maximum(d - k, 0)
+                    row[space.lateral_index(dim, j)] = factor / widths[j] ** derivative
+                    at_zero = np.where(d == derivative, factor, 0.0) / widths[j + 1] ** derivative
+                    row[space.lateral_index(dim, j + 1)] -= at_zero
+                    add(row, 0.0, 0.0, f"continuity d{derivative} {space.dimension_names[dim]} at cut {j + 1}")
+        start_phase = space.transform.to_phase(start)
+        velocity_phase = space.transform.to_phase(start_velocity)
+        x0 = np.array([context.x_start])
+        for dim in range(space.n_lateral):
+            A, _ = space.model_map("position", dim, x0)
+            add(A[0], start_phase[dim + 1], start_phase[dim + 1], f"start position {space.dimension_names[dim]}")
+            if velocity_phase[0] > REST_SPEED:
+                A, _ = space.model_map("direction", dim, x0)
+                slope = velocity_phase[dim + 1] / velocity_phase[0]
+                add(A[0], slope, slope, f"start velocity {space.dimension_names[dim]}")
+        xF = np.array([context.x_goal])
+        if goal is not None:
+            goal_phase = space.transform.to_phase(goal)
+            for dim in range(space.n_lateral):
+                A, _ = space.model_map("position", dim, xF)
+                add(A[0], goal_phase[dim + 1], goal_phase[dim + 1], f"goal position {space.dimension_names[dim]}")
+        if goal_velocity is not None:
+            goal_velocity_phase = space.transform.to_phase(goal_velocity)
+            A, b = space.model_map("kinetic_energy", None, xF)
+            target = max(goal_velocity_phase[0], 0.0) ** 2
+            add(A[0], target - b[0], target - b[0], "goal phase speed")
+        eps = self.options["min_energy"]
+        if goal_velocity is not None and max(space.transform.to_phase(goal_velocity)[0], 0.0) ** 2 < eps:
+            # Ending at rest: xdot^2 falls to the goal value over the last grid interval.
+            positivity = positivity[positivity < context.x_goal - 1e-9 * max(1.0, abs(context.x_goal))]
+        A, b = space.model_map("kinetic_energy", None, positivity)
+        for row, offset, xk in zip(A, b, positivity):
+            add(row, eps - offset, np.inf, f"xdot^2 >= {eps:g} at x={xk:.4g}")
+        if context.energy_start < eps:
+            A, _ = space.model_map("effort", None, x0)
+            add(A[0], eps, np.inf, "u > 0 at a start at rest")
+        return LinearConstraints(np.array(rows).reshape(-1, P), np.array(lower), np.array(upper), labels, "structural")
+
+    def phase_grid(self, space: PSMSpace, per_segment: int) -> np.ndarray:
+        """Phases strictly after the start where grid inequalities are imposed, shape (m,)."""
+        context = space.context
+        points = []
+        for j in range(space.n_segments):
+            low, high = space.segment_domain(j)
+            if high > low:
+                points.append(np.linspace(low, high, per_segment + 1)[1:])
+        grid = np.unique(np.concatenate(points)) if points else np.zeros(0)
+        return grid[grid > context.x_start]
+
+    def terms(self, space: PSMSpace) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[int]]:
+        """(L, r) of every model-side basis in this context, and their indices."""
+        out, index = [], []
+        for k, basis in enumerate(self.bases):
+            if not basis.model_side:
+                continue
+            low, high = space.segment_domain(basis.segment)
+            nodes, weights = segment_quadrature(low, high)
+            A, b = space.model_map(basis.characteristic, basis.dim, nodes)
+            root = np.sqrt(weights)
+            out.append((root[:, None] * A, root * (space.desired(basis, nodes) - b)))
+            index.append(k)
+        return out, index
+
+    def plan(
+        self,
+        start: np.ndarray,
+        goal: np.ndarray | None = None,
+        *,
+        start_velocity: np.ndarray | None = None,
+        goal_velocity: np.ndarray | None = None,
+        constraints: Sequence[ConstraintSet] = (),
+        weights: np.ndarray | None = None,
+        end_at_rest: bool = True,
+    ) -> PSMPlan:
+        """Solve for the optimal PSM from ``start`` to ``goal`` under the constraint sets.
+
+        Without ``goal_velocity`` the motion ends at rest (``end_at_rest``, the
+        default) or with a free final speed (``end_at_rest=False``, as in weight learning).
+
+        Raises :class:`~psmkit.errors.InfeasibleError` naming the constraint sets and the context.
+        """
+        space = self._require_space()
+        if not self.bases:
+            raise ConfigError("the psm has no objectives: train it with psmkit.train or call use_objectives first")
+        n = len(self.joint_names)
+        start = self._vector(start, n, "start")
+        start_velocity = np.zeros(n) if start_velocity is None else self._vector(start_velocity, n, "start_velocity")
+        goal = None if goal is None else self._vector(goal, n, "goal")
+        if goal_velocity is not None:
+            goal_velocity = self._vector(goal_velocity, n, "goal_velocity")
+        elif end_at_rest:
+            goal_velocity = np.zeros(n)
+        x_goal = self.mean_goal_phase if goal is None else float(space.transform.phase(goal))
+        bound = self.bind(start, start_velocity, x_goal)
+        speed_limits = [getattr(c, "max_phase_speed", None) for c in constraints]
+        speed_limits = [v for v in speed_limits if v is not None]
+        scale = 1.0
+        if speed_limits:
+            grid = np.linspace(bound.context.x_start, bound.context.x_goal, 400)
+            peak = max(
+                (float(np.max(space.desired(b, grid))) for b in self.bases if b.characteristic == "kinetic_energy"),
+                default=0.0,
+            )
+            if peak > 0:
+                scale = min(1.0, min(speed_limits) ** 2 / peak)
+            bound = bound.with_timing_scale(scale)
+        context_text = (
+            f"start phase {bound.context.x_start:.4g}, goal phase {bound.context.x_goal:.4g}, "
+            f"start {np.round(start, 4).tolist()}, goal {None if goal is None else np.round(goal, 4).tolist()}"
+        )
+        weight_values = self.weights if weights is None else np.asarray(weights, dtype=float)
+        terms, index = self.terms(bound)
+        per_segment = self.options["positivity_points"]
+        info: dict[str, Any] = {"constraints": [c.name for c in constraints], "timing_scale": scale}
+        extra = np.zeros(0)
+        began = time.perf_counter()
+        for _round in range(4):
+            grid = np.unique(np.concatenate([self.phase_grid(bound, per_segment), extra]))
+            structural = self.structural_constraints(bound, start, start_velocity, goal, goal_velocity, grid)
+            sets = [structural] + [c.build(bound, {"grid": grid, "model": self}) for c in constraints]
+            qp = WeightedQP(terms, sets, space.n_params, self.options["solver"], context_text)
+            solution = qp.solve(weight_values[index])
+            fine = self.phase_grid(bound, self.options["verify_points"])
+            violated = self._violations(bound, solution.p, fine, start, start_velocity, goal, goal_velocity, constraints)
+            if violated.size == 0:
+                break
+            extra = np.concatenate([extra, violated])
+        else:
+            raise InfeasibleError(f"grid constraints still fail between grid points after refinement ({context_text})")
+        info.update(solve_time=time.perf_counter() - began, objective=solution.objective, qp_rows=int(sum(s.A.shape[0] for s in sets)))
+        return PSMPlan(bound, solution.p, info)
+
+    def _violations(self, space, p, fine, start, start_velocity, goal, goal_velocity, constraints) -> np.ndarray:
+        structural = self.structural_constraints(space, start, start_velocity, goal, goal_velocity, fine)
+        sets = [structural] + [c.build(space, {"grid": fine, "model": self}) for c in constraints]
+        bad = []
+        for block in sets:
+            if not block.A.shape[0]:
+                continue
+            value = block.A @ p
+            scale = 1e-6 * np.maximum(1.0, np.abs(np.where(np.isfinite(block.upper), block.upper, block.lower)))
+            over = (value > block.upper + scale) | (value < block.lower - scale)
+            for row in np.flatnonzero(over):
+                label = block.labels[row]
+                if "x=" in label:
+                    bad.append(float(label.rsplit("x=", 1)[1].split()[0]))
+        return np.unique(np.array(bad))
+
+    @staticmethod
+    def _vector(value: Any, n: int, what: str) -> np.ndarray:
+        array = np.asarray(value, dtype=float)
+        if array.shape != (n,) or not np.all(np.isfinite(array)):
+            raise ConfigError(f"{what} must be {n} finite joint values, got shape {array.shape}")
+        return array
+
+    # -- reproduction -------------------------------------------------------------------
+    def controller(self, start: np.ndarray, goal: np.ndarray | None = None, **plan_options: Any) -> PSMController:
+        plan = self.plan(start, goal, **plan_options)
+        return PSMController(plan, self.options["stiffness"], self.options["damping"], goal, self.options["terminal_stiffness"])
+
+    def reproduce(
+        self,
+        start: np.ndarray,
+        goal: np.ndarray | None = None,
+        *,
+        start_velocity: np.ndarray | None = None,
+        goal_velocity: np.ndarray | None = None,
+        constraints: Sequence[ConstraintSet] = (),
+        push: tuple[float, np.ndarray] | None = None,
+    ) -> Trajectory:
+        plan = self.plan(start, goal, start_velocity=start_velocity, goal_velocity=goal_velocity, constraints=constraints)
+        control = PSMController(plan, self.options["stiffness"], self.options["damping"], goal, self.options["terminal_stiffness"])
+        planned = plan.duration
+        n = len(self.joint_names)
+        qd0 = np.zeros(n) if start_velocity is None else np.asarray(start_velocity, dtype=float)
+        t, q, qd, qdd, settled = rollout(
+            control, np.asarray(start, dtype=float), qd0, self.options["control_rate"],
+            max_time=3.0 * planned + 3.0, settle_tolerance=self.options["settle_tolerance"], push=push,
+        )
+        x = q @ plan.V[:, 0]
+        info = dict(plan.info)
+        info.update(
+            phase=x, planned_duration=planned, settled=settled, goal=control.goal,
+            phase_range=(plan.x_start, plan.x_goal), plan=plan,
+        )
+        return Trajectory(t, q, qd, qdd, self.joint_names, info)
+
+    # -- model files --------------------------------------------------------------------
+    def to_data(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        space = self._require_space()
+        arrays = {f"transform/{k}": v for k, v in space.transform.to_data().items()}
+        arrays["mean_goal"] = self.mean_goal
+        arrays["desired_grid"] = space._desired_grid
+        if self.bases:
+            arrays["desired"] = np.array([space._desired[b.name] for b in self.bases])
+            arrays["weights"] = self.weights
+        meta = {
+            "options": self.options,
+            "joint_names": list(self.joint_names),
+            "mean_goal_phase": self.mean_goal_phase,
+            "weights_learner": self.weights_learner,
+            "timing_bases": sorted(space._timing_scaled),
+            "bases": [
+                {"name": b.name, "group": b.group, "characteristic": b.characteristic, "segment": b.segment,
+                 "dim": b.dim, "model_side": b.model_side}
+                for b in self.bases
+            ],
+        }
+        return arrays, meta
+
+    @classmethod
+    def from_data(cls, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> PhaseSpaceModel:
+        model = cls(**meta["options"])
+        transform = PhaseTransform.from_data({k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("transform/")})
+        model.space = PSMSpace(transform, model.options["order"])
+        model.joint_names = tuple(meta["joint_names"])
+        model.mean_goal = arrays["mean_goal"]
+        model.mean_goal_phase = float(meta["mean_goal_phase"])
+        model.bases = [Basis(**b) for b in meta["bases"]]
+        model.weights_learner = meta.get("weights_learner", "")
+        if model.bases:
+            model.weights = arrays["weights"]
+            tables = {b.name: row for b, row in zip(model.bases, arrays["desired"])}
+            model.space.set_desired(arrays["desired_grid"], tables, meta.get("timing_bases", []))
+        return model
+
+
+class PSMWeightProblem:
+    """The inverse-optimal-control problem over the training demonstrations.
+
+    For demonstration d the inner problem is the optimal PSM from d's own start
+    state over d's own phase range, final state free; its QP is built once and
+    re-solved as the weights change.
+    """
+
+    def __init__(self, model: PhaseSpaceModel, pairs: Sequence[tuple[BasisObjective, Basis]], demos: Sequence[Demonstration]) -> None:
+        self.model = model
+        self.pairs = list(pairs)
+        self.demos = list(demos)
+        space = model.space
+        self.basis_names = tuple(b.name for _, b in pairs)
+        self.groups = tuple(b.group for _, b in pairs)
+        self.model_side = np.array([b.model_side for _, b in pairs])
+        self.expert_values = np.array(
+            [[family.expert_value(basis, space, demo) for family, basis in pairs] for demo in demos]
+        )
+        self._qps: dict[int, tuple[WeightedQP, list[int]]] = {}
+        self.solves = 0
+
+    @property
+    def n_demonstrations(self) -> int:
+        return len(self.demos)
+
+    def leave_one_out_values(self) -> np.ndarray:
+        """``J_b(d)`` with the desired value the mean of the *other* demonstrations, shape (N, K).
+
+        Only "expert" desired values change; constant ones are as in :attr:`expert_values`.
+        """
+        space = self.model.space
+        values = np.zeros((len(self.demos), len(self.pairs)))
+        for d, demo in enumerate(self.demos):
+            others = [o for i, o in enumerate(self.demos) if i != d]
+            for k, (family, basis) in enumerate(self.pairs):
+                low, high = space.segment_domain(basis.segment, demo=demo)
+                nodes, weights = segment_quadrature(low, high)
+                if not weights.any():
+                    continue
+                own = space.expert_values(demo, basis.characteristic, basis.dim, nodes)
+                if getattr(family, "desired", None) == "expert" and others:
+                    target = np.mean([space.expert_values(o, basis.characteristic, basis.dim, nodes) for o in others], axis=0)
+                else:
+                    target = space.desired(basis, nodes)
+                values[d, k] = float(weights @ (own - target) ** 2)
+        return values
+
+    def normalising_weights(self) -> np.ndarray:
+        """Uniform weights on bases normalised to the expert's mean value (sum K)."""
+        mean = self.expert_values.mean(axis=0)
+        floor = 1e-6 * max(float(np.max(mean)), 1e-12)
+        weights = 1.0 / np.maximum(mean, floor)
+        return weights * (len(weights) / weights.sum())
+
+    def context(self, demo_index: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """Start pose, start velocity and goal phase of demonstration d."""
+        demo = self.demos[demo_index]
+        curves = self.model.space.curves(demo)
+        profile = self.model.space.transform.profile(demo, strict=False)
+        return demo.q_smooth[profile.start], demo.qd[profile.start], curves.x_range[1]
+
+    def qp(self, demo_index: int) -> tuple[WeightedQP, list[int]]:
+        """The cached QP of demonstration d and the indices of its model-side bases."""
+        if demo_index not in self._qps:
+            model = self.model
+            start, velocity, x_goal = self.context(demo_index)
+            bound = model.bind(start, velocity, x_goal)
+            terms, index = model.terms(bound)
+            grid = model.phase_grid(bound, model.options["positivity_points"])
+            structural = model.structural_constraints(bound, start, velocity, None, None, grid)
+            self._qps[demo_index] = (
+                WeightedQP(terms, [structural], model.space.n_params, model.options["solver"], f"training demonstration {self.demos[demo_index].name!r}"),
+                index,
+            )
+        return self._qps[demo_index]
+
+    def solve_inner(self, weights: np.ndarray, demo_index: int) -> np.ndarray:
+        """``J^m(p*_d)`` for every basis (0 for evaluation-only ones), shape (K,)."""
+        qp, index = self.qp(demo_index)
+        solution = qp.solve(np.asarray(weights, dtype=float)[index])
+        self.solves += 1
+        values = np.zeros(len(self.basis_names))
+        values[index] = solution.basis_values
+        return values
+
+
+def register(registry: Any) -> None:
+    """Register the psm model."""
+    registry.add_model(PhaseSpaceModel)

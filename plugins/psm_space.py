@@ -1,0 +1,273 @@
+"""The PSM's parameter layout and characteristics as linear maps (part of plugin ``psm``).
+
+Notation
+--------
+n : joints; S : segments; c_0 < ... < c_S : cut points; h_j = c_{j+1} - c_j.
+tau = (x - c_j) / h_j : the segment-local phase (outside [0, 1] only when the
+    first or last segment is extrapolated past the cut points).
+p : parameters, shape (P,) with P = (S + 1) + (n - 1) S order:
+    ``p[:S+1]`` the phase acceleration ``u`` at the cut points (u is
+    piecewise linear and continuous by construction), then for lateral
+    dimension i and segment j the ``order`` coefficients of
+    ``q'_{i+2}(x) = sum_d a_{i,j,d} tau^d`` (segment-local monomials, whose
+    conditioning does not depend on the phase scale).
+E(x) = xdot^2 = E_I + 2 integral_{x_I}^{x} u(y) dy, quadratic on each segment.
+"""
+
+from __future__ import annotations
+
+import weakref
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.interpolate import make_smoothing_spline
+
+from psmkit.demonstration import Demonstration
+from psmkit.errors import ConfigError, TooFewSamplesError
+from psmkit.interfaces import Basis, CharacteristicSpace
+from psmkit.phase import PhaseProfile, PhaseTransform
+
+__all__ = ["PSMSpace", "ExpertCurves", "CHARACTERISTICS"]
+
+#: Built-in characteristics and whether each is per lateral dimension.
+CHARACTERISTICS = {
+    "effort": False,
+    "kinetic_energy": False,
+    "position": True,
+    "direction": True,
+    "curvature": True,
+}
+
+#: Samples of the uniform phase grid an expert curve is fitted on.
+EXPERT_GRID = 200
+
+
+class ExpertCurves:
+    """A demonstration's characteristics as smooth functions of its phase.
+
+    Smoothing splines of ``q'_i(x)`` and ``xdot^2(x)`` on a uniform phase grid,
+    differentiated in x: no division by a near-zero phase speed at rest.
+    Outside its own phase range the demonstration rests at its end points.
+    """
+
+    def __init__(self, profile: PhaseProfile) -> None:
+        x, keep = np.unique(profile.x, return_index=True)
+        if x.size < 6:
+            raise TooFewSamplesError(
+                f"demonstration {profile.name!r}: only {x.size} distinct phase values; "
+                "it barely moves along the phase"
+            )
+        self.x_range = (float(x[0]), float(x[-1]))
+        grid = np.linspace(x[0], x[-1], EXPERT_GRID)
+        lateral = profile.q_phase[keep, 1:]
+        energy = profile.xdot[keep] ** 2
+        self._lateral = [make_smoothing_spline(grid, np.interp(grid, x, lateral[:, i])) for i in range(lateral.shape[1])]
+        self._energy = make_smoothing_spline(grid, np.interp(grid, x, energy))
+        self._held = lateral[[0, -1]]
+
+    def __call__(self, characteristic: str, dim: int | None, x: np.ndarray) -> np.ndarray:
+        """Values at phases x (shape (m,)); rest outside the own range."""
+        x = np.asarray(x, dtype=float)
+        low, high = self.x_range
+        inside = (x >= low) & (x <= high)
+        xc = np.clip(x, low, high)
+        if characteristic == "kinetic_energy":
+            return np.where(inside, np.maximum(self._energy(xc), 0.0), 0.0)
+        if characteristic == "effort":
+            return np.where(inside, 0.5 * self._energy(xc, nu=1), 0.0)
+        if dim is None:
+            raise ConfigError(f"characteristic {characteristic!r} needs a lateral dimension")
+        spline = self._lateral[dim]
+        if characteristic == "position":
+            return np.where(x < low, self._held[0, dim], np.where(x > high, self._held[1, dim], spline(xc)))
+        order = {"direction": 1, "curvature": 2}.get(characteristic)
+        if order is None:
+            raise ConfigError(f"unknown characteristic {characteristic!r}; known: {sorted(CHARACTERISTICS)}")
+        return np.where(inside, spline(xc, nu=order), 0.0)
+
+
+@dataclass(frozen=True)
+class Context:
+    """Start and goal of one optimisation, in phase terms."""
+
+    x_start: float
+    x_goal: float
+    energy_start: float
+    timing_scale: float = 1.0
+
+
+class PSMSpace(CharacteristicSpace):
+    """Characteristic maps of a PSM with fixed phase transform and polynomial order."""
+
+    def __init__(self, transform: PhaseTransform, order: int) -> None:
+        if order < 2:
+            raise ConfigError(f"polynomial order (number of coefficients) must be at least 2, got {order}")
+        self.transform = transform
+        self.order = int(order)
+        self.cut_points = np.asarray(transform.cut_points, dtype=float)
+        self.dimension_names = tuple(f"lateral_{i + 1}" for i in range(transform.n_joints - 1))
+        self.context: Context | None = None
+        self._curves: weakref.WeakKeyDictionary[Demonstration, ExpertCurves] = weakref.WeakKeyDictionary()
+        self._desired_grid = np.zeros(0)
+        self._desired: dict[str, np.ndarray] = {}
+        self._timing_scaled: set[str] = set()
+
+    # -- layout ---------------------------------------------------------------------
+    @property
+    def n_lateral(self) -> int:
+        """n - 1."""
+        return len(self.dimension_names)
+
+    @property
+    def n_timing(self) -> int:
+        """S + 1 knot values of u."""
+        return self.n_segments + 1
+
+    @property
+    def n_params(self) -> int:
+        """P."""
+        return self.n_timing + self.n_lateral * self.n_segments * self.order
+
+    def lateral_index(self, dim: int, segment: int) -> slice:
+        """Columns of the coefficients of one lateral dimension on one segment."""
+        start = self.n_timing + (dim * self.n_segments + segment) * self.order
+        return slice(start, start + self.order)
+
+    def characteristics(self) -> dict[str, bool]:
+        return dict(CHARACTERISTICS)
+
+    def bound(self, x_start: float, x_goal: float, energy_start: float, timing_scale: float = 1.0) -> PSMSpace:
+        """A copy bound to one start/goal context (shares curves and desired tables)."""
+        other = object.__new__(PSMSpace)
+        other.__dict__.update(self.__dict__)
+        other.context = Context(float(x_start), float(x_goal), float(max(energy_start, 0.0)), float(timing_scale))
+        return other
+
+    def with_timing_scale(self, scale: float) -> PSMSpace:
+        """The same context with timing targets scaled by ``scale`` (a uniform time stretch)."""
+        other = object.__new__(PSMSpace)
+        other.__dict__.update(self.__dict__)
+        other.context = replace(self._require_context(), timing_scale=float(scale))
+        return other
+
+    def _require_context(self) -> Context:
+        if self.context is None:
+            raise ConfigError("this characteristic space is not bound to a start and goal")
+        return self.context
+
+    def locate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Segment index (clipped to the first/last) and local phase tau of each x."""
+        x = np.asarray(x, dtype=float)
+        segment = np.clip(np.searchsorted(self.cut_points, x, side="right") - 1, 0, self.n_segments - 1)
+        width = np.diff(self.cut_points)[segment]
+        return segment, (x - self.cut_points[segment]) / width
+
+    # -- linear maps ------------------------------------------------------------------
+    def _effort_rows(self, x: np.ndarray) -> np.ndarray:
+        segment, tau = self.locate(x)
+        rows = np.zeros((x.size, self.n_params))
+        rows[np.arange(x.size), segment] = 1.0 - tau
+        rows[np.arange(x.size), segment + 1] += tau
+        return rows
+
+    def _integral_rows(self, x: np.ndarray) -> np.ndarray:
+        """Rows of U(x) = integral from c_0 to x of u (extrapolated linearly)."""
+        segment, tau = self.locate(x)
+        widths = np.diff(self.cut_points)
+        rows = np.zeros((x.size, self.n_params))
+        for m, (j, t) in enumerate(zip(segment, tau)):
+            for k in range(j):
+                rows[m, k] += 0.5 * widths[k]
+                rows[m, k + 1] += 0.5 * widths[k]
+            rows[m, j] += widths[j] * (t - 0.5 * t * t)
+            rows[m, j + 1] += widths[j] * 0.5 * t * t
+        return rows
+
+    def model_map(self, characteristic: str, dim: int | None, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        if characteristic == "effort":
+            return self._effort_rows(x), np.zeros(x.size)
+        if characteristic == "kinetic_energy":
+            context = self._require_context()
+            start = self._integral_rows(np.array([context.x_start]))[0]
+            return 2.0 * (self._integral_rows(x) - start), np.full(x.size, context.energy_start)
+        derivative = {"position": 0, "direction": 1, "curvature": 2}.get(characteristic)
+        if derivative is None:
+            raise ConfigError(f"the psm has no characteristic {characteristic!r}; known: {sorted(CHARACTERISTICS)}")
+        if dim is None or not 0 <= dim < self.n_lateral:
+            raise ConfigError(f"characteristic {characteristic!r} needs a lateral dimension in 0..{self.n_lateral - 1}")
+        segment, tau = self.locate(x)
+        widths = np.diff(self.cut_points)
+        rows = np.zeros((x.size, self.n_params))
+        powers = np.arange(self.order)
+        factor = np.ones(self.order)
+        for _ in range(derivative):
+            factor = factor * np.maximum(powers - _, 0)
+        exponents = np.maximum(powers - derivative, 0)
+        for m, (j, t) in enumerate(zip(segment, tau)):
+            rows[m, self.lateral_index(dim, j)] = factor * t**exponents / widths[j] ** derivative
+        return rows, np.zeros(x.size)
+
+    # -- expert side ------------------------------------------------------------------
+    def curves(self, demo: Demonstration) -> ExpertCurves:
+        """The (cached) expert curves of a demonstration."""
+        curves = self._curves.get(demo)
+        if curves is None:
+            curves = ExpertCurves(self.transform.profile(demo, strict=False))
+            self._curves[demo] = curves
+        return curves
+
+    def expert_values(self, demo: Demonstration, characteristic: str, dim: int | None, x: np.ndarray) -> np.ndarray:
+        return self.curves(demo)(characteristic, dim, np.atleast_1d(x))
+
+    def segment_domain(
+        self,
+        segment: int,
+        demo: Demonstration | None = None,
+        domain: tuple[float, float] | None = None,
+    ) -> tuple[float, float]:
+        if domain is None:
+            if demo is not None:
+                domain = self.curves(demo).x_range
+            else:
+                context = self._require_context()
+                domain = (context.x_start, context.x_goal)
+        low = domain[0] if segment == 0 else max(domain[0], self.cut_points[segment])
+        high = domain[1] if segment == self.n_segments - 1 else min(domain[1], self.cut_points[segment + 1])
+        return float(low), float(max(high, low))
+
+    # -- desired values -----------------------------------------------------------------
+    def set_desired(self, grid: np.ndarray, tables: dict[str, np.ndarray], timing: Sequence[str]) -> None:
+        """Tabulated desired values per basis name on a phase grid (shape (G,) and (G,) each)."""
+        self._desired_grid = np.asarray(grid, dtype=float)
+        self._desired = {k: np.asarray(v, dtype=float) for k, v in tables.items()}
+        self._timing_scaled = set(timing)
+
+    def desired(self, basis: Basis, x: np.ndarray) -> np.ndarray:
+        table = self._desired.get(basis.name)
+        if table is None:
+            raise ConfigError(f"no desired values for basis {basis.name!r}; fit the objectives first")
+        values = np.interp(x, self._desired_grid, table)
+        if basis.name in self._timing_scaled and self.context is not None:
+            values = values * self.context.timing_scale
+        return values
+
+    def desired_grid(self) -> np.ndarray:
+        """A phase grid covering the cut points and half the range beyond each end."""
+        low, high = self.cut_points[0], self.cut_points[-1]
+        margin = 0.5 * (high - low)
+        inner = np.concatenate(
+            [np.linspace(a, b, 48, endpoint=False) for a, b in zip(self.cut_points[:-1], self.cut_points[1:])]
+            + [np.array([high])]
+        )
+        return np.concatenate([np.linspace(low - margin, low, 16, endpoint=False), inner, np.linspace(high, high + margin, 17)[1:]])
+
+    def pose_to_characteristic(self, characteristic: str, pose: np.ndarray) -> np.ndarray:
+        """A joint-space pose (shape (n,)) as desired lateral positions, shape (n - 1,)."""
+        pose = np.asarray(pose, dtype=float)
+        if characteristic != "position":
+            raise ConfigError(f"a pose can only be the desired value of position, not of {characteristic!r}")
+        if pose.shape != (self.transform.n_joints,):
+            raise ConfigError(f"a desired pose needs {self.transform.n_joints} joint values, got {pose.shape}")
+        return self.transform.to_phase(pose)[1:]
