@@ -3,8 +3,14 @@
 Velocities and accelerations of demonstrations come from a smoothing
 differentiator, never from raw finite differences of noisy data. Uniformly
 sampled series use a Savitzky-Golay filter (``scipy.signal.savgol_filter``);
-non-uniform ones a penalised smoothing spline
-(``scipy.interpolate.make_smoothing_spline``).
+non-uniform ones a penalised cubic smoothing spline
+(``scipy.interpolate.make_smoothing_spline``) whose penalty follows from the
+same window: ``lam = rate * (window_s / 6)**4`` with ``rate`` the mean
+sampling rate [Hz], an equivalent-kernel bandwidth of ``window_s / 6``, about
+the smoothing of the Savitzky-Golay filter. (Choosing the penalty by GCV, the
+scipy default, is unreliable here: on some irregular samplings GCV picks an
+enormous penalty and flattens the signal; a 1 Hz sine's velocity came out
+100 % wrong on 3 of 60 random samplings of 600 points.)
 """
 
 from __future__ import annotations
@@ -19,6 +25,8 @@ __all__ = ["derivatives", "is_uniform"]
 
 #: Relative tolerance on the sampling interval under which a series counts as uniform.
 UNIFORM_RTOL = 1e-3
+#: The smoothing spline's equivalent-kernel bandwidth is ``window_s`` divided by this.
+SPLINE_BANDWIDTH_DIVISOR = 6.0
 
 
 def is_uniform(t: np.ndarray) -> bool:
@@ -43,8 +51,8 @@ def derivatives(
         Samples, one row per time stamp.
     window_s : float
         Smoothing window [s] of the Savitzky-Golay filter (rounded to an odd
-        sample count, at least ``polyorder + 2``). Ignored for non-uniform
-        time stamps, where the smoothing spline chooses its penalty by GCV.
+        sample count, at least ``polyorder + 2``); for non-uniform time
+        stamps it sets the smoothing spline's penalty (see the module docstring).
     polyorder : int
         Polynomial order of the Savitzky-Golay filter.
 
@@ -75,9 +83,11 @@ def derivatives(
         second = savgol_filter(y, window, order, deriv=2, delta=dt, axis=0, mode="interp")
         return smooth, first, second
     columns = y.reshape(n_samples, -1)
+    rate = (n_samples - 1) / float(t[-1] - t[0])
+    penalty = rate * (window_s / SPLINE_BANDWIDTH_DIVISOR) ** 4
     outputs = [np.empty_like(columns) for _ in range(3)]
     for j in range(columns.shape[1]):
-        spline = make_smoothing_spline(t, columns[:, j])
+        spline = make_smoothing_spline(t, columns[:, j], lam=penalty)
         for k in range(3):
             outputs[k][:, j] = spline(t, nu=k)
     return tuple(out.reshape(y.shape) for out in outputs)  # type: ignore[return-value]
