@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from psmkit.errors import PluginLoadWarning, PsmkitError
+from psmkit.registry import Registry
 
 __all__ = ["main", "CONFIG_PATH", "CONFIG_NAME", "HYDRA_COMMANDS"]
 
@@ -62,15 +63,17 @@ def _shown(path: Path) -> str:
 # ------------------------------------------------------------------ Hydra commands
 
 
-def _train(config: dict[str, Any], output_dir: Path, overrides: Sequence[str]) -> None:
+def _train(
+    config: dict[str, Any], output_dir: Path, overrides: Sequence[str], registry: Registry
+) -> None:
     from rich.table import Table
 
     from psmkit.api import training_set
     from psmkit.runconfig import load_dataset_from_config, train_from_config
 
     console = _console()
-    demos = load_dataset_from_config(config)
-    trained = train_from_config(config, demos)
+    demos = load_dataset_from_config(config, registry=registry)
+    trained = train_from_config(config, demos, registry=registry)
     path = trained.save(output_dir / "model")
     table = Table(title="trained", show_header=False)
     table.add_row("model", trained.model.name)
@@ -92,7 +95,9 @@ def _overrides_group(overrides: Sequence[str], group: str) -> bool:
     return False
 
 
-def _evaluate(config: dict[str, Any], output_dir: Path, overrides: Sequence[str]) -> None:
+def _evaluate(
+    config: dict[str, Any], output_dir: Path, overrides: Sequence[str], registry: Registry
+) -> None:
     from rich.table import Table
 
     from psmkit.experiments import auroc, evaluation_rows, write_evaluations
@@ -103,10 +108,14 @@ def _evaluate(config: dict[str, Any], output_dir: Path, overrides: Sequence[str]
     )
 
     console = _console()
-    trained = load_model_from_config(config)
-    demos = load_dataset_from_config(config)
+    trained = load_model_from_config(config, registry=registry)
+    demos = load_dataset_from_config(config, registry=registry)
     evaluations = evaluate_from_config(
-        config, trained, demos, use_config_evaluator=_overrides_group(overrides, "evaluator")
+        config,
+        trained,
+        demos,
+        use_config_evaluator=_overrides_group(overrides, "evaluator"),
+        registry=registry,
     )
     rows = evaluation_rows(evaluations)
     table = Table(title=f"penalties ({len(rows)} demonstrations)")
@@ -125,7 +134,9 @@ def _evaluate(config: dict[str, Any], output_dir: Path, overrides: Sequence[str]
     console.print(f"wrote {_shown(csv_path)} and {_shown(json_path)}")
 
 
-def _reproduce(config: dict[str, Any], output_dir: Path, overrides: Sequence[str]) -> None:
+def _reproduce(
+    config: dict[str, Any], output_dir: Path, overrides: Sequence[str], registry: Registry
+) -> None:
     import numpy as np
 
     from psmkit.experiments import write_trajectory_csv
@@ -136,9 +147,9 @@ def _reproduce(config: dict[str, Any], output_dir: Path, overrides: Sequence[str
     )
 
     console = _console()
-    trained = load_model_from_config(config)
-    demos = load_dataset_from_config(config)
-    trajectory, demo = reproduce_from_config(config, trained, demos)
+    trained = load_model_from_config(config, registry=registry)
+    demos = load_dataset_from_config(config, registry=registry)
+    trajectory, demo = reproduce_from_config(config, trained, demos, registry=registry)
     path = write_trajectory_csv(trajectory, output_dir / "trajectory.csv")
     goal_error = float(np.max(np.abs(trajectory.q[-1] - demo.q[-1])))
     constraints = ", ".join(c["name"] for c in config.get("constraints") or []) or "none"
@@ -153,7 +164,9 @@ def _reproduce(config: dict[str, Any], output_dir: Path, overrides: Sequence[str
     console.print(f"trajectory written to {_shown(path)}")
 
 
-def _run(config: dict[str, Any], output_dir: Path, overrides: Sequence[str]) -> None:
+def _run(
+    config: dict[str, Any], output_dir: Path, overrides: Sequence[str], registry: Registry
+) -> None:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
@@ -172,7 +185,7 @@ def _run(config: dict[str, Any], output_dir: Path, overrides: Sequence[str]) -> 
         def report(description: str, completed: int, total: int) -> None:
             progress.update(task, description=description, completed=completed, total=total)
 
-        metrics = run_experiment(config, output_dir, progress=report)
+        metrics = run_experiment(config, output_dir, registry=registry, progress=report)
     labels = metrics["labels"]
     table = Table(title=f"psmkit run {metrics['experiment']}: AUROC {labels['negative']} vs {labels['positive']}")
     for column in ("exercise", "AUROC", f"mean penalty {labels['negative']}", f"mean penalty {labels['positive']}", "train [s]"):
@@ -192,7 +205,7 @@ def _run(config: dict[str, Any], output_dir: Path, overrides: Sequence[str]) -> 
     console.print(f"report: {_shown(output_dir / REPORT_FILE)}  metrics: {_shown(output_dir / METRICS_FILE)}")
 
 
-HydraTask = Callable[[dict[str, Any], Path, Sequence[str]], None]
+HydraTask = Callable[[dict[str, Any], Path, Sequence[str], Registry], None]
 
 #: The Hydra apps, by subcommand.
 HYDRA_COMMANDS: dict[str, HydraTask] = {
@@ -209,6 +222,8 @@ def _hydra_app(command: str) -> Callable[[], Any]:
     from hydra.types import RunMode
     from omegaconf import DictConfig, OmegaConf
 
+    from psmkit.registry import load_registry
+
     work = HYDRA_COMMANDS[command]
 
     def task(cfg: DictConfig) -> None:
@@ -216,7 +231,8 @@ def _hydra_app(command: str) -> Callable[[], Any]:
         config = OmegaConf.to_container(cfg, resolve=True)
         assert isinstance(config, dict)
         try:
-            work(config, Path(runtime.runtime.output_dir), list(runtime.overrides.task))
+            registry = load_registry()
+            work(config, Path(runtime.runtime.output_dir), list(runtime.overrides.task), registry)
         except PsmkitError as error:
             if runtime.mode == RunMode.MULTIRUN:
                 raise  # Hydra reports the failing job of a sweep
@@ -257,6 +273,7 @@ def _plugins(argv: list[str]) -> int:
         "and every plugin that failed to load.",
     )
     parser.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    parser.add_argument("-v", "--verbose", action="store_true", help="also show each plugin's class")
     options = parser.parse_args(argv)
     from psmkit.registry import KINDS, load_registry
 
@@ -285,22 +302,28 @@ def _plugins(argv: list[str]) -> int:
     from rich.table import Table
 
     console = _console()
-    table = Table(title=f"{len(registrations)} registered plugins", title_justify="left")
-    for column in ("kind", "name", "class", "distribution", "version", "plugin"):
-        table.add_column(column)
+    table = Table(title=f"{len(registrations)} registered plugins", title_justify="left", box=None)
+    for column in ("kind", "name", "distribution", "via"):
+        table.add_column(column, no_wrap=True)
+    if options.verbose:
+        table.add_column("class", overflow="fold")
     for kind in KINDS:
-        entries = registry.registrations(kind)
-        for r in entries:
+        entries = registry.registrations(kind) or [None]
+        for row, r in enumerate(entries):
+            label = kind if row == 0 else ""
+            if r is None:
+                table.add_row(*[label, "(none)", "", "", ""][: len(table.columns)])
+                continue
+            via = "built-in" if r.builtin else f"entry point {r.plugin}"
             where = f"{r.cls.__module__}.{r.cls.__qualname__}"
-            table.add_row(kind, r.name, where, r.distribution or "-", r.version or "-", r.plugin)
-        if not entries:
-            table.add_row(kind, "(none)", "", "", "", "")
-        table.add_section()
+            cells = [label, r.name, f"{r.distribution or '?'} {r.version}".strip(), via, where]
+            table.add_row(*cells[: len(table.columns)])
+    console = _console()
     console.print(table)
     if registry.failures:
         table = Table(title=f"failed to load ({len(registry.failures)})", title_justify="left", style="red")
         for column in ("plugin", "distribution", "version", "error"):
-            table.add_column(column)
+            table.add_column(column, overflow="fold")
         for failure in registry.failures:
             table.add_row(failure.plugin, failure.distribution or "-", failure.version or "-", failure.error)
         console.print(table)

@@ -31,7 +31,7 @@ from psmkit.demonstration import Demonstration, Trajectory
 from psmkit.errors import ConfigError
 from psmkit.interfaces import Evaluation
 from psmkit.registry import Registry
-from psmkit.runconfig import component, component_list, load_dataset_from_config, train_from_config
+from psmkit.runconfig import component, load_dataset_from_config, train_from_config
 
 __all__ = [
     "auroc",
@@ -175,6 +175,7 @@ def run_experiment(
             progress(description, step, total)
 
     results: dict[str, Any] = {}
+    components: dict[str, Any] = {"model": component(config, "model"), "dataset": config.get("dataset")}
     all_rows: list[dict[str, Any]] = []
     all_evaluations: list[Evaluation] = []
     for exercise, load in groups:
@@ -192,6 +193,8 @@ def run_experiment(
         evaluations = trained.evaluator.score_many(demos)
         evaluate_s = time.perf_counter() - clock
         advance(f"{exercise}: graded {len(evaluations)} demonstrations")
+        # what training actually used (a model without objectives uses no learner)
+        components = {k: v for k, v in trained.config.items() if k != "training_demonstrations"}
         if experiment.get("save_models", True):
             trained.save(output_dir / "models" / exercise)
         penalties: dict[str, list[float]] = {}
@@ -215,13 +218,7 @@ def run_experiment(
     metrics = {
         "experiment": experiment.get("name", "default"),
         "labels": {"negative": negative_label, "positive": positive_label},
-        "components": {
-            "model": component(config, "model"),
-            "objectives": component_list(config, "objectives"),
-            "learner": config.get("learner"),
-            "evaluator": config.get("evaluator"),
-            "dataset": config.get("dataset"),
-        },
+        "components": components,
         "exercises": results,
         "mean_auroc": float(np.mean(scores)) if scores else None,
         "timings_s": {"total": time.perf_counter() - started},
