@@ -14,7 +14,16 @@ import importlib
 import psmkit
 
 #: Built-in plugin modules, registered in this order.
-MODULES: tuple[str, ...] = ("psm", "table1", "phase_velocity", "learners", "synthetic")
+MODULES: tuple[str, ...] = (
+    "psm",
+    "table1",
+    "phase_velocity",
+    "learners",
+    "synthetic",
+    "dataset_files",
+    "dataset_uiprmd",
+    "dataset_c3d",
+)
 
 
 @psmkit.hookimpl

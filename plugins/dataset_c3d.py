@@ -1,0 +1,269 @@
+"""The ``c3d`` dataset: C3D marker recordings through ezc3d.
+
+A directory of ``.c3d`` files, one demonstration per file, labelled like the
+``files`` dataset (``manifest.csv`` with ``file,label``, else the first
+folder: ``therapist/``, ``correct/``, ``erroneous/``). Markers are found by
+name: ``marker_names`` maps the IK's roles (:data:`psmkit.kinematics.MARKER_ROLES`:
+C7, T10, CLAV, STRN, R/L SHO, ELB, WRA, WRB) to the labels in the files,
+Plug-in Gait names by default; a subject prefix such as ``Jane:RSHO`` is
+ignored. Occluded samples (NaN in ezc3d, or exactly (0, 0, 0)) are filled,
+then the positions are smoothed, optionally resampled, turned into arm
+angles and cropped to the concentric phase, as for ``uiprmd``
+(:mod:`psmkit.preprocessing`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import psmkit
+from psmkit.errors import ConfigError, DatasetError, DemonstrationError
+from psmkit.kinematics import ARM_JOINTS, MARKER_ROLES, PLUG_IN_GAIT_NAMES, SIDES
+from psmkit.preprocessing import (
+    MOTIONS,
+    MarkerPreprocessing,
+    MissingMarkerError,
+    UnreadableFileError,
+    labelled_files,
+    process_arm_episode,
+)
+
+__all__ = ["read_c3d_markers", "C3dDataset"]
+
+_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+
+def read_c3d_markers(
+    path: str | Path, marker_names: Mapping[str, str] | None = None
+) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, Any]]:
+    """Marker trajectories of the IK's roles from one C3D file.
+
+    Parameters
+    ----------
+    path : path
+        A ``.c3d`` file.
+    marker_names : mapping of role to label, optional
+        Labels of the roles in the file (default :data:`~psmkit.kinematics.PLUG_IN_GAIT_NAMES`).
+
+    Returns
+    -------
+    t : array, shape (T,)
+        Frame times [s] from the point rate.
+    markers : dict of role to array, shape (T, 3)
+        Positions in the file's unit; NaN where occluded. Roles whose label
+        is not in the file are left out.
+    info : dict
+        ``rate_hz``, ``units``, ``labels`` (all labels in the file).
+
+    Raises
+    ------
+    UnreadableFileError
+        If ezc3d cannot read the file or it holds no points.
+    """
+    import ezc3d
+
+    path = Path(path)
+    names = dict(PLUG_IN_GAIT_NAMES if marker_names is None else marker_names)
+    try:
+        recording = ezc3d.c3d(str(path))
+    except (OSError, RuntimeError, ValueError) as error:
+        raise UnreadableFileError(f"{path.name}: not a readable C3D file ({error})") from None
+    point = recording["parameters"]["POINT"]
+    labels = [str(label).strip() for label in point["LABELS"]["value"]]
+    points = np.asarray(recording["data"]["points"], dtype=float)
+    if points.ndim != 3 or points.shape[1] == 0 or points.shape[2] == 0:
+        raise UnreadableFileError(f"{path.name}: the C3D file holds no marker points")
+    rate = float(recording["header"]["points"]["frame_rate"])
+    if not rate > 0:
+        raise UnreadableFileError(
+            f"{path.name}: the C3D point rate is {rate}, not a positive number"
+        )
+    units = point.get("UNITS", {}).get("value", [])
+    bare = [label.split(":")[-1] for label in labels]
+    markers: dict[str, np.ndarray] = {}
+    for role, label in names.items():
+        key = label.split(":")[-1]
+        if key in bare:
+            markers[role] = points[:3, bare.index(key), :].T.copy()
+    t = np.arange(points.shape[2]) / rate
+    info = {"rate_hz": rate, "units": str(units[0]) if len(units) else "", "labels": labels}
+    return t, markers, info
+
+
+class C3dDataset(psmkit.DatasetSource):
+    """Arm demonstrations from a directory of C3D marker files.
+
+    Parameters
+    ----------
+    path : str
+        Directory of ``.c3d`` files (labels from ``manifest.csv`` or folders).
+    motion : {"elevation", "rotation"}
+        Main motion for cropping: upper-arm elevation (raises: lateral,
+        forward, backward, scaption) or humeral rotation from the start.
+    marker_names : mapping of role to label, optional
+        Labels in the files for :data:`~psmkit.kinematics.MARKER_ROLES`;
+        roles not given keep their Plug-in Gait name.
+    side : {"auto", "right", "left"}
+        Moving arm; ``auto`` takes the wrist that travels further.
+    vertical_axis : {"x", "y", "z"}
+        The lab's up axis, for the trunk tilt.
+    strict : bool
+        Raise the first file's error instead of dropping the file.
+    max_gap_s, smoothing, smoothing_window_s, smoothing_polyorder, resample_hz,
+    crop, onset_fraction, rest_fraction, repetition_prominence, min_range_deg,
+    max_cut_off_deg, min_crop_samples
+        Preprocessing settings (:class:`psmkit.preprocessing.MarkerPreprocessing`).
+    """
+
+    name = "c3d"
+
+    def __init__(
+        self,
+        *,
+        path: str,
+        motion: str = "elevation",
+        marker_names: Mapping[str, str] | None = None,
+        side: str = "auto",
+        vertical_axis: str = "z",
+        strict: bool = False,
+        max_gap_s: float = 0.1,
+        smoothing: str = "savgol",
+        smoothing_window_s: float = 0.1,
+        smoothing_polyorder: int = 3,
+        resample_hz: float | None = None,
+        crop: bool = True,
+        onset_fraction: float = 0.05,
+        rest_fraction: float = 0.25,
+        repetition_prominence: float = 0.5,
+        min_range_deg: float = 5.0,
+        max_cut_off_deg: float | None = 25.0,
+        min_crop_samples: int = 20,
+    ) -> None:
+        if motion not in MOTIONS:
+            raise ConfigError(f"c3d motion must be one of {MOTIONS}, got {motion!r}")
+        if side != "auto" and side not in SIDES:
+            raise ConfigError(f"side must be 'auto', 'right' or 'left', got {side!r}")
+        if vertical_axis not in _AXES:
+            raise ConfigError(
+                f"vertical_axis must be one of {sorted(_AXES)}, got {vertical_axis!r}"
+            )
+        names = dict(PLUG_IN_GAIT_NAMES)
+        unknown = sorted(set(marker_names or {}) - set(MARKER_ROLES))
+        if unknown:
+            raise ConfigError(
+                f"marker_names has unknown roles {unknown}; the roles are {list(MARKER_ROLES)}"
+            )
+        names.update({str(k): str(v) for k, v in (marker_names or {}).items()})
+        self.preprocessing = MarkerPreprocessing(
+            max_gap_s=max_gap_s,
+            smoothing=smoothing,
+            smoothing_window_s=smoothing_window_s,
+            smoothing_polyorder=smoothing_polyorder,
+            resample_hz=resample_hz,
+            crop=crop,
+            onset_fraction=onset_fraction,
+            rest_fraction=rest_fraction,
+            repetition_prominence=repetition_prominence,
+            min_range_deg=min_range_deg,
+            max_cut_off_deg=max_cut_off_deg,
+            min_crop_samples=min_crop_samples,
+        )
+        super().__init__(
+            path=str(path),
+            motion=motion,
+            marker_names=names,
+            side=side,
+            vertical_axis=vertical_axis,
+            strict=bool(strict),
+            **self.preprocessing.as_dict(),
+        )
+
+    def _drop(self, name: str, error: Exception) -> None:
+        if self.options["strict"]:
+            raise error
+        self.dropped.append(psmkit.DroppedItem(name, str(error)))
+
+    def load(self) -> list[psmkit.Demonstration]:
+        """Read, preprocess and label every C3D file.
+
+        Raises
+        ------
+        DatasetError
+            If the folder is missing or nothing could be kept (the message lists why).
+        """
+        self.dropped = []
+        root = Path(self.options["path"])
+        files, dropped = labelled_files(root, (".c3d",))
+        self.dropped.extend(dropped)
+        names = self.options["marker_names"]
+        demos: list[psmkit.Demonstration] = []
+        for item in files:
+            try:
+                t, markers, info = read_c3d_markers(item.path, names)
+                side = self.options["side"]
+                arms = {p: [f"{p}{m}" for m in ("SHO", "ELB", "WRA", "WRB")] for p in ("R", "L")}
+                absent = [role for role in ("C7", "T10", "CLAV", "STRN") if role not in markers]
+                if side == "auto":
+                    # An arm with none of its markers is unmarked; one with some is incomplete.
+                    marked = [p for p in ("R", "L") if any(r in markers for r in arms[p])]
+                    for p in marked or ["R", "L"]:
+                        absent += [role for role in arms[p] if role not in markers]
+                    if len(marked) == 1:
+                        side = "right" if marked == ["R"] else "left"
+                else:
+                    absent += [role for role in arms[side[0].upper()] if role not in markers]
+                if absent:
+                    labels = ", ".join(names[role] for role in absent)
+                    raise MissingMarkerError(
+                        f"{item.path.name}: markers {labels} (roles {absent}) are not in the file; "
+                        f"it has {info['labels']}. Map the roles with the option marker_names"
+                    )
+                processed = process_arm_episode(
+                    t,
+                    markers,
+                    self.preprocessing,
+                    motion=self.options["motion"],
+                    side=side,
+                    vertical=_AXES[self.options["vertical_axis"]],
+                    name=item.path.name,
+                )
+                demos.append(
+                    psmkit.Demonstration(
+                        t=processed.t,
+                        q=processed.q,
+                        joint_names=ARM_JOINTS,
+                        label=item.label,
+                        signals={"trunk_tilt": processed.trunk_tilt},
+                        metadata={
+                            "dataset": "c3d",
+                            "source_file": item.path.relative_to(root).as_posix(),
+                            "rate_hz": info["rate_hz"],
+                            "units": info["units"],
+                            "frames": int(t.size),
+                            **processed.metadata,
+                        },
+                        name=item.name,
+                    )
+                )
+            except (DatasetError, DemonstrationError) as error:
+                self._drop(item.name, error)
+        if not demos:
+            reasons = "; ".join(f"{d.name}: {d.reason}" for d in self.dropped[:5])
+            raise DatasetError(
+                f"c3d folder {str(root)!r} yielded no demonstrations"
+                + (
+                    f" ({len(self.dropped)} dropped: {reasons})"
+                    if self.dropped
+                    else " (no .c3d files found)"
+                )
+            )
+        return demos
+
+
+def register(registry: psmkit.Registry) -> None:
+    """Register the ``c3d`` dataset."""
+    registry.add_dataset(C3dDataset)

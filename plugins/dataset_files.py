@@ -1,0 +1,322 @@
+"""The ``files`` dataset: your own joint trajectories, one file per demonstration.
+
+Layout (see docs/data.md)::
+
+    my_exercise/
+        manifest.csv            optional: columns file,label
+        therapist/rep01.csv     otherwise the first folder is the label
+        correct/rep02.npz
+        erroneous/rep03.csv
+
+CSV: a header row of column names, then one row per sample. ``t`` is the
+time [s] (or declare ``sample_rate``); the columns named in ``signals``
+(e.g. ``trunk_tilt``) are auxiliary signals; every other column is a joint.
+NPZ: arrays ``q`` (T, n), ``joint_names`` (n,) of strings, ``t`` (T,) unless
+``sample_rate`` is declared, and one (T,) array per declared signal; read with
+``allow_pickle=False``. ``units`` ("rad" or "deg") applies to the joints and
+the declared signals.
+
+A file that cannot be used is dropped with its reason (:attr:`dropped`);
+with ``strict=True`` its error is raised instead.
+"""
+
+from __future__ import annotations
+
+import collections
+import zipfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+import psmkit
+from psmkit.errors import ConfigError, DatasetError, DemonstrationError
+from psmkit.preprocessing import (
+    ColumnCountError,
+    MissingColumnError,
+    NonNumericCellError,
+    RecordingFormatError,
+    UnreadableFileError,
+    labelled_files,
+    parse_numeric_table,
+)
+
+__all__ = ["TIME_COLUMN", "UNITS", "read_demonstration_file", "FilesDataset"]
+
+#: Name of the time column [s] of CSV files and the time array of NPZ files.
+TIME_COLUMN = "t"
+
+#: Accepted angle units.
+UNITS = ("rad", "deg")
+
+_SUFFIXES = (".csv", ".npz")
+
+
+def _time(
+    t: np.ndarray | None, n_samples: int, sample_rate: float | None, source: str
+) -> np.ndarray:
+    if t is not None:
+        return np.asarray(t, dtype=float)
+    if sample_rate is None:
+        raise MissingColumnError(
+            f"{source}: no time column {TIME_COLUMN!r}; add one or declare the option sample_rate"
+        )
+    return np.arange(n_samples) / float(sample_rate)
+
+
+def _read_csv(path: Path, signals: Sequence[str], sample_rate: float | None):
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as error:
+        raise UnreadableFileError(f"{path.name}: cannot be read as UTF-8 text ({error})") from None
+    lines = text.splitlines()
+    header_index = next((i for i, line in enumerate(lines) if line.strip()), None)
+    if header_index is None:
+        raise UnreadableFileError(f"{path.name}: the file is empty")
+    header = [cell.strip() for cell in lines[header_index].split(",")]
+    if any(not name for name in header) or len(set(header)) != len(header):
+        raise RecordingFormatError(
+            f"{path.name}: the header row must name every column once, got {header}"
+        )
+    try:
+        [float(name) for name in header]
+    except ValueError:
+        pass
+    else:
+        raise RecordingFormatError(
+            f"{path.name}: the first row {header} is all numbers; the file needs a header row of column names"
+        )
+    body = "\n".join(lines[header_index + 1 :])
+    if not body.strip():
+        raise UnreadableFileError(f"{path.name}: the header has no rows below it")
+    table = parse_numeric_table(
+        body, path.name, delimiter=",", expected_columns=len(header), first_line=header_index + 2
+    )
+    columns = {name: table[:, i] for i, name in enumerate(header)}
+    missing = [name for name in signals if name not in columns]
+    if missing:
+        raise MissingColumnError(
+            f"{path.name}: declared signal column(s) {missing} not in the header {header}"
+        )
+    joints = [name for name in header if name != TIME_COLUMN and name not in signals]
+    if not joints:
+        raise ColumnCountError(
+            f"{path.name}: no joint columns besides {TIME_COLUMN!r} and the signals"
+        )
+    t = _time(columns.get(TIME_COLUMN), table.shape[0], sample_rate, path.name)
+    q = np.stack([columns[name] for name in joints], axis=1)
+    return t, q, tuple(joints), {name: columns[name] for name in signals}
+
+
+def _read_npz(path: Path, signals: Sequence[str], sample_rate: float | None):
+    if path.is_file() and not zipfile.is_zipfile(path):
+        raise UnreadableFileError(f"{path.name}: not a readable NPZ archive (not a zip file)")
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            arrays = {key: archive[key] for key in archive.files}
+    except ValueError as error:
+        raise UnreadableFileError(
+            f"{path.name}: holds Python objects, which are not loaded ({error}); store joint_names "
+            "as a string array, e.g. numpy.array(names, dtype=str)"
+        ) from None
+    except (OSError, EOFError, zipfile.BadZipFile) as error:
+        raise UnreadableFileError(f"{path.name}: not a readable NPZ archive ({error})") from None
+    missing = [key for key in ("q", "joint_names", *signals) if key not in arrays]
+    if missing:
+        raise MissingColumnError(
+            f"{path.name}: arrays {missing} are missing; it has {sorted(arrays)}"
+        )
+    try:
+        q = np.asarray(arrays["q"], dtype=float)
+    except (TypeError, ValueError):
+        raise NonNumericCellError(
+            f"{path.name}: q holds non-numeric values ({arrays['q'].dtype})"
+        ) from None
+    if q.ndim == 1:
+        q = q[:, None]
+    joint_names = tuple(str(name) for name in np.atleast_1d(arrays["joint_names"]))
+    if q.ndim != 2 or q.shape[1] != len(joint_names):
+        raise ColumnCountError(
+            f"{path.name}: q has shape {q.shape} but there are {len(joint_names)} joint names {joint_names}"
+        )
+    t = _time(arrays.get(TIME_COLUMN), q.shape[0], sample_rate, path.name)
+    values = {}
+    for name in signals:
+        try:
+            values[name] = np.asarray(arrays[name], dtype=float)
+        except (TypeError, ValueError):
+            raise NonNumericCellError(
+                f"{path.name}: signal {name!r} holds non-numeric values"
+            ) from None
+    return t, q, joint_names, values
+
+
+def read_demonstration_file(
+    path: str | Path,
+    label: str = "unlabelled",
+    units: str = "rad",
+    sample_rate: float | None = None,
+    signals: Sequence[str] = (),
+    name: str | None = None,
+) -> psmkit.Demonstration:
+    """One demonstration from a CSV or NPZ file.
+
+    Parameters
+    ----------
+    path : path
+        ``.csv`` or ``.npz`` file (layout in the module docstring).
+    label : str
+        Label of the demonstration.
+    units : {"rad", "deg"}
+        Unit of the joint columns and the declared signals.
+    sample_rate : float, optional
+        Sampling rate [Hz] for files without a time column.
+    signals : sequence of str
+        Auxiliary signal columns (e.g. ``trunk_tilt``).
+    name : str, optional
+        Demonstration name (default: the file name without suffix).
+
+    Raises
+    ------
+    UnreadableFileError, ColumnCountError, NonNumericCellError, MissingColumnError,
+    RecordingFormatError
+        For files that cannot be read or have the wrong layout (messages name the file).
+    DemonstrationError
+        For contents a :class:`~psmkit.Demonstration` refuses (NaN, time not
+        increasing, too few samples, values that look like degrees).
+    """
+    path = Path(path)
+    if units not in UNITS:
+        raise ConfigError(f"units must be one of {UNITS}, got {units!r}")
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        t, q, joints, values = _read_csv(path, signals, sample_rate)
+    elif suffix == ".npz":
+        t, q, joints, values = _read_npz(path, signals, sample_rate)
+    else:
+        raise UnreadableFileError(f"{path.name}: unknown file type {suffix!r}; use .csv or .npz")
+    if units == "deg":
+        q = np.deg2rad(q)
+        values = {key: np.deg2rad(v) for key, v in values.items()}
+    try:
+        return psmkit.Demonstration(
+            t=t,
+            q=q,
+            joint_names=joints,
+            label=label,
+            signals=values,
+            metadata={"dataset": "files", "source_file": path.name, "units": units},
+            name=name or path.stem,
+        )
+    except DemonstrationError as error:
+        raise type(error)(f"{path.name}: {error}") from None
+
+
+class FilesDataset(psmkit.DatasetSource):
+    """Joint trajectories from a directory of CSV and NPZ files.
+
+    Parameters
+    ----------
+    path : str
+        The dataset directory.
+    units : {"rad", "deg"}
+        Unit of the joint columns and the declared signals.
+    sample_rate : float, optional
+        Sampling rate [Hz] for files without a time column ``t``.
+    signals : list of str
+        Auxiliary signal columns, such as ``trunk_tilt``; required in every file.
+    strict : bool
+        Raise the first bad file's error instead of dropping the file.
+    """
+
+    name = "files"
+
+    def __init__(
+        self,
+        *,
+        path: str,
+        units: str = "rad",
+        sample_rate: float | None = None,
+        signals: Sequence[str] = (),
+        strict: bool = False,
+    ) -> None:
+        if units not in UNITS:
+            raise ConfigError(f"units must be one of {UNITS}, got {units!r}")
+        if sample_rate is not None and not sample_rate > 0:
+            raise ConfigError(f"sample_rate must be positive, got {sample_rate}")
+        signal_list = [signals] if isinstance(signals, str) else [str(s) for s in signals]
+        if TIME_COLUMN in signal_list:
+            raise ConfigError(f"{TIME_COLUMN!r} is the time column and cannot be a signal")
+        super().__init__(
+            path=str(path),
+            units=units,
+            sample_rate=None if sample_rate is None else float(sample_rate),
+            signals=signal_list,
+            strict=bool(strict),
+        )
+
+    def load(self) -> list[psmkit.Demonstration]:
+        """Read every demonstration file; drop (with reasons) the ones that cannot be used.
+
+        Files whose joints differ from the most common joint set are dropped too.
+
+        Raises
+        ------
+        DatasetError
+            If the directory is missing or no file could be kept.
+        """
+        self.dropped = []
+        root = Path(self.options["path"])
+        files, dropped = labelled_files(root, _SUFFIXES)
+        self.dropped.extend(dropped)
+        demos: list[psmkit.Demonstration] = []
+        for item in files:
+            try:
+                demo = read_demonstration_file(
+                    item.path,
+                    label=item.label,
+                    units=self.options["units"],
+                    sample_rate=self.options["sample_rate"],
+                    signals=self.options["signals"],
+                    name=item.name,
+                )
+            except (DatasetError, DemonstrationError) as error:
+                if self.options["strict"]:
+                    raise
+                self.dropped.append(psmkit.DroppedItem(item.name, str(error)))
+                continue
+            demos.append(
+                demo.with_(
+                    metadata={
+                        **demo.metadata,
+                        "source_file": item.path.relative_to(root).as_posix(),
+                    }
+                )
+            )
+        if demos:
+            common, _ = collections.Counter(d.joint_names for d in demos).most_common(1)[0]
+            for demo in demos:
+                if demo.joint_names != common:
+                    self.dropped.append(
+                        psmkit.DroppedItem(
+                            demo.name,
+                            f"joints {demo.joint_names} differ from the other files' {common}",
+                        )
+                    )
+            demos = [d for d in demos if d.joint_names == common]
+        if not demos:
+            reasons = "; ".join(f"{d.name}: {d.reason}" for d in self.dropped[:5])
+            raise DatasetError(
+                f"files dataset {str(root)!r} yielded no demonstrations"
+                + (
+                    f" ({len(self.dropped)} dropped: {reasons})"
+                    if self.dropped
+                    else " (no .csv or .npz files found)"
+                )
+            )
+        return demos
+
+
+def register(registry: psmkit.Registry) -> None:
+    """Register the ``files`` dataset."""
+    registry.add_dataset(FilesDataset)
