@@ -12,7 +12,11 @@ Tikhonov term: zero weights, or segments the context never visits, would
 otherwise leave the Hessian singular.
 
 Solvers: ``proxqp`` (default), ``osqp`` and ``clarabel``, with tight
-tolerances so that they agree; failure or infeasibility raises a
+tolerances so that they agree. ``proxqp`` goes through :class:`ProxQPSolver`,
+which applies every proxsuite setting it is given (cvxpy's own PROXQP
+interface passes only a few and ignores the rest silently, which left the
+primal-infeasibility threshold at proxsuite's 1e-4: PSM timing rows of that
+size were then reported infeasible). Failure or infeasibility raises a
 :class:`~psmkit.errors.SolverError` / :class:`~psmkit.errors.InfeasibleError`
 naming the constraint sets and the context; a wrong solution is never returned.
 """
@@ -26,15 +30,59 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
+from cvxpy.reductions.solvers.qp_solvers.proxqp_qpif import PROXQP
 
 from psmkit.errors import ConfigError, InfeasibleError, SolverError
 from psmkit.interfaces import LinearConstraints
 
-__all__ = ["SOLVERS", "WeightedQP", "QPSolution"]
+__all__ = ["SOLVERS", "WeightedQP", "QPSolution", "ProxQPSolver"]
+
+
+class ProxQPSolver(PROXQP):
+    """cvxpy's PROXQP interface with every option applied to proxsuite's settings.
+
+    Options are ``backend`` (``"sparse"``, the default, or ``"dense"``) and any
+    attribute of ``proxsuite.proxqp.Settings`` (``eps_abs``, ``eps_primal_inf``,
+    ...); an unknown one raises ``AttributeError`` instead of being ignored.
+    Each solve starts cold. Variable bounds are passed as inequality rows.
+    """
+
+    BOUNDED_VARIABLES = False
+
+    def name(self) -> str:
+        return "PSMKIT_PROXQP"
+
+    def solve_via_data(self, data, warm_start, verbose, solver_opts, solver_cache=None):  # noqa: D102
+        import proxsuite
+
+        options = dict(solver_opts)
+        backend = options.pop("backend", "sparse")
+        H, A, C = data[cp.settings.P], data[cp.settings.A], data[cp.settings.F]
+        upper = data[cp.settings.G]
+        if backend == "dense":
+            solver = proxsuite.proxqp.dense.QP(data["n_var"], data["n_eq"], data["n_ineq"])
+            H, A, C = H.toarray(), A.toarray(), C.toarray()
+        elif backend == "sparse":
+            solver = proxsuite.proxqp.sparse.QP(data["n_var"], data["n_eq"], data["n_ineq"])
+            H, A, C = (sp.csc_matrix(M) for M in (H, A, C))
+        else:
+            raise ConfigError(f"proxqp backend must be 'sparse' or 'dense', got {backend!r}")
+        lower = np.full(upper.shape, -np.inf)
+        solver.init(H, data[cp.settings.Q], A, data[cp.settings.B], C, lower, upper)
+        for key, value in options.items():
+            setattr(solver.settings, key, value)
+        solver.settings.verbose = verbose
+        solver.solve()
+        return solver.results
+
 
 #: Solver names accepted in configs, with the CVXPY solver and the options that make them agree.
-SOLVERS: dict[str, tuple[str, dict]] = {
-    "proxqp": ("PROXQP", {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 100000}),
+#: ProxQP's infeasibility thresholds default to 1e-4, the size of the PSM's ``xdot^2 >= eps`` rows.
+SOLVERS: dict[str, tuple[str | PROXQP, dict]] = {
+    "proxqp": (
+        ProxQPSolver(),
+        {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 100000, "eps_primal_inf": 1e-10, "eps_dual_inf": 1e-10},
+    ),
     "osqp": ("OSQP", {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 400000, "polish": True}),
     "clarabel": ("CLARABEL", {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}),
 }
