@@ -419,12 +419,19 @@ class PhaseSpaceModel(TrajectoryModel):
             target = max(goal_velocity_phase[0], 0.0) ** 2
             add(A[0], target - b[0], target - b[0], "goal phase speed")
         eps = self.options["min_energy"]
+        floor = np.full(positivity.shape, eps)
+        if context.energy_start < eps:
+            # A start at rest: with u(x_I) >= eps, xdot^2 can only rise as E_I + 2 eps (x - x_I), so
+            # xdot^2 >= eps cannot hold arbitrarily close to x_I (a finer grid would always fail).
+            floor = np.minimum(floor, context.energy_start + 2.0 * eps * (positivity - context.x_start))
         if goal_velocity is not None and max(space.transform.to_phase(goal_velocity)[0], 0.0) ** 2 < eps:
-            # Ending at rest: xdot^2 falls to the goal value over the last grid interval.
+            # Ending at rest: xdot^2 falls to the goal value, at least as steeply as u = -eps makes it.
+            goal_energy = max(space.transform.to_phase(goal_velocity)[0], 0.0) ** 2
             positivity = positivity[positivity < context.x_goal - 1e-9 * max(1.0, abs(context.x_goal))]
+            floor = np.minimum(floor[: positivity.size], goal_energy + 2.0 * eps * (context.x_goal - positivity))
         A, b = space.model_map("kinetic_energy", None, positivity)
-        for row, offset, xk in zip(A, b, positivity):
-            add(row, eps - offset, np.inf, f"xdot^2 >= {eps:g} at x={xk:.4g}")
+        for row, offset, xk, low in zip(A, b, positivity, floor):
+            add(row, low - offset, np.inf, f"xdot^2 >= {low:.3g} at x={xk:.6g}")
         if context.energy_start < eps:
             A, _ = space.model_map("effort", None, x0)
             add(A[0], eps, np.inf, "u > 0 at a start at rest")
@@ -537,7 +544,9 @@ class PhaseSpaceModel(TrajectoryModel):
             for row in np.flatnonzero(over):
                 label = block.labels[row]
                 if "x=" in label:
-                    bad.append(float(label.rsplit("x=", 1)[1].split()[0]))
+                    # Labels round x for reading; refine at the fine-grid phase itself.
+                    shown = float(label.rsplit("x=", 1)[1].split()[0])
+                    bad.append(float(fine[np.argmin(np.abs(fine - shown))]))
         return np.unique(np.array(bad))
 
     @staticmethod
