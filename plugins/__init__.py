@@ -23,6 +23,7 @@ MODULES: tuple[str, ...] = (
     "dataset_files",
     "dataset_uiprmd",
     "dataset_c3d",
+    "dmp",
 )
 
 
