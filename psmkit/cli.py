@@ -250,7 +250,7 @@ def _run_hydra(command: str, argv: list[str]) -> int:
         return 2
     arguments = list(argv)
     if not any(a.startswith("hydra.job.name=") for a in arguments):
-        arguments.insert(0, f"hydra.job.name={command}")
+        arguments.append(f"hydra.job.name={command}")
     saved_argv = sys.argv
     sys.argv = [f"psmkit {command}", *arguments]
     try:
