@@ -84,7 +84,8 @@ def _train(
     table.add_row("evaluator", trained.evaluator.name if trained.evaluator else "none")
     console.print(table)
     console.print(f"model saved to {_shown(path)}")
-    console.print(f"grade with it:  psmkit evaluate model_path={_shown(path)}")
+    same_data = " ".join(o for o in overrides if o.lstrip("+~").startswith(("dataset", "hydra.searchpath")))
+    console.print(f"grade with it:  psmkit evaluate model_path={_shown(path)} {same_data}".rstrip())
 
 
 def _overrides_group(overrides: Sequence[str], group: str) -> bool:
@@ -119,8 +120,10 @@ def _evaluate(
     )
     rows = evaluation_rows(evaluations)
     table = Table(title=f"penalties ({len(rows)} demonstrations)")
-    for column in ("demonstration", "label", "penalty", "top feedback"):
-        table.add_column(column, justify="right" if column == "penalty" else "left")
+    table.add_column("demonstration", overflow="fold")
+    table.add_column("label")
+    table.add_column("penalty", justify="right")
+    table.add_column("top feedback")
     for row in rows:
         table.add_row(row["demonstration"], row["label"], f"{row['penalty']:.4g}", row["top_feedback"])
     console.print(table)
