@@ -24,6 +24,8 @@ MODULES: tuple[str, ...] = (
     "dataset_uiprmd",
     "dataset_c3d",
     "dmp",
+    "gmm",
+    "dtw",
 )
 
 

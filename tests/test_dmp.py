@@ -7,10 +7,10 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from psmkit_plugins.dmp import DMPController, DMPModel
 
 import psmkit
 from psmkit import ConfigError, InfeasibleError, ModelFormatError
+from psmkit_plugins.dmp import DMPController, DMPModel
 
 JOINTS = ("shoulder_abduction", "shoulder_flexion", "shoulder_int_rotation", "elbow_flexion")
 START = np.array([0.10, 0.05, 0.00, 0.20])
