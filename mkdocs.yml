@@ -1,0 +1,15 @@
+site_name: psmkit
+site_description: Phase Space Models with inverse optimal control — learn robot motions from demonstrations and grade new executions
+docs_dir: docs
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Concepts and maths: concepts.md
+  - Command line and configs: cli.md
+  - Writing a plugin: plugins.md
+  - Python API: api.md
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
