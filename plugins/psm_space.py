@@ -41,6 +41,9 @@ CHARACTERISTICS = {
 
 #: Samples of the uniform phase grid an expert curve is fitted on.
 EXPERT_GRID = 200
+#: Equivalent-kernel bandwidth of the expert smoothing splines, as a fraction of the
+#: demonstration's own phase range (penalty ``lam = (G - 1) b^4 R^3`` on G grid points over range R).
+EXPERT_BANDWIDTH = 1.0 / 15.0
 
 
 class ExpertCurves:
@@ -49,9 +52,16 @@ class ExpertCurves:
     Smoothing splines of ``q'_i(x)`` and ``xdot^2(x)`` on a uniform phase grid,
     differentiated in x: no division by a near-zero phase speed at rest.
     Outside its own phase range the demonstration rests at its end points.
+
+    The penalty follows from a bandwidth of ``bandwidth`` (default
+    :data:`EXPERT_BANDWIDTH`) times the phase range, so the curves scale with the phase (choosing it by GCV, scipy's
+    default, searched the penalty on a linear scale: on the synthetic set with
+    3 mrad sensor noise it left the curvature mostly noise, 3-10x its own RMS
+    off the noise-free curve, and effort 45-75 % off, and a 10x smaller phase
+    range flattened the curves instead; with the bandwidth: 17-35 % and 4-5 %).
     """
 
-    def __init__(self, profile: PhaseProfile) -> None:
+    def __init__(self, profile: PhaseProfile, bandwidth: float = EXPERT_BANDWIDTH) -> None:
         x, keep = np.unique(profile.x, return_index=True)
         if x.size < 6:
             raise TooFewSamplesError(
@@ -60,10 +70,14 @@ class ExpertCurves:
             )
         self.x_range = (float(x[0]), float(x[-1]))
         grid = np.linspace(x[0], x[-1], EXPERT_GRID)
+        penalty = (EXPERT_GRID - 1) * bandwidth**4 * (x[-1] - x[0]) ** 3
         lateral = profile.q_phase[keep, 1:]
         energy = profile.xdot[keep] ** 2
-        self._lateral = [make_smoothing_spline(grid, np.interp(grid, x, lateral[:, i])) for i in range(lateral.shape[1])]
-        self._energy = make_smoothing_spline(grid, np.interp(grid, x, energy))
+        self._lateral = [
+            make_smoothing_spline(grid, np.interp(grid, x, lateral[:, i]), lam=penalty)
+            for i in range(lateral.shape[1])
+        ]
+        self._energy = make_smoothing_spline(grid, np.interp(grid, x, energy), lam=penalty)
         self._held = lateral[[0, -1]]
 
     def __call__(self, characteristic: str, dim: int | None, x: np.ndarray) -> np.ndarray:
@@ -98,11 +112,27 @@ class Context:
 
 
 class PSMSpace(CharacteristicSpace):
-    """Characteristic maps of a PSM with fixed phase transform and polynomial order."""
+    """Characteristic maps of a PSM with fixed phase transform and polynomial order.
 
-    def __init__(self, transform: PhaseTransform, order: int) -> None:
+    Parameters
+    ----------
+    transform : PhaseTransform
+        Principal axes and cut points.
+    order : int
+        Coefficients per segment of each lateral polynomial (4: cubic).
+    expert_bandwidth : float
+        Smoothing bandwidth of the expert curves, a fraction of each
+        demonstration's own phase range (see :class:`ExpertCurves`).
+    """
+
+    def __init__(self, transform: PhaseTransform, order: int, expert_bandwidth: float = EXPERT_BANDWIDTH) -> None:
         if order < 2:
             raise ConfigError(f"polynomial order (number of coefficients) must be at least 2, got {order}")
+        if not 0 < expert_bandwidth < 1:
+            raise ConfigError(
+                f"expert_bandwidth is a fraction of the phase range in (0, 1), got {expert_bandwidth}"
+            )
+        self.expert_bandwidth = float(expert_bandwidth)
         self.transform = transform
         self.order = int(order)
         self.cut_points = np.asarray(transform.cut_points, dtype=float)
@@ -214,7 +244,7 @@ class PSMSpace(CharacteristicSpace):
         """The (cached) expert curves of a demonstration."""
         curves = self._curves.get(demo)
         if curves is None:
-            curves = ExpertCurves(self.transform.profile(demo, strict=False))
+            curves = ExpertCurves(self.transform.profile(demo, strict=False), self.expert_bandwidth)
             self._curves[demo] = curves
         return curves
 
