@@ -4,6 +4,7 @@ docs_dir: docs
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - Bring your own data: data.md
   - Concepts and maths: concepts.md
   - Command line and configs: cli.md
   - Writing a plugin: plugins.md

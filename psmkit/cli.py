@@ -49,7 +49,8 @@ USAGE = __doc__.split("::", 1)[1].split("``train``", 1)[0].rstrip()
 def _console(stderr: bool = False) -> Any:
     from rich.console import Console
 
-    return Console(stderr=stderr, highlight=False)
+    # markup off: names and messages hold brackets (discomfort[lateral_1][0], exercises=[a,b])
+    return Console(stderr=stderr, highlight=False, markup=False)
 
 
 def _shown(path: Path) -> str:
@@ -239,7 +240,7 @@ def _hydra_app(command: str) -> Callable[[], Any]:
         except PsmkitError as error:
             if runtime.mode == RunMode.MULTIRUN:
                 raise  # Hydra reports the failing job of a sweep
-            _console(stderr=True).print(f"[red]psmkit {command}: {type(error).__name__}:[/red] {error}")
+            _console(stderr=True).print(f"psmkit {command}: {type(error).__name__}: {error}", style="red")
             raise SystemExit(1) from error
 
     return hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name=CONFIG_NAME)(task)

@@ -152,7 +152,7 @@ def test_multirun_sweep_and_summarize(site, tmp_path, capsys):
     capsys.readouterr()
     assert main(["summarize", str(sweep)]) == 0
     out = capsys.readouterr().out
-    assert "2 runs" in out and "dataset.seed=1" in out
+    assert "2 runs" in out and "dataset.seed=1" in out and "experiment.exercises=[reach]" in out
     with (sweep / "summary.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     assert [r["run"] for r in rows] == ["0", "1"] and [float(r["mean_auroc"]) for r in rows] == [1.0, 1.0]
@@ -178,3 +178,45 @@ def test_usage_errors_are_short_and_fail(site, tmp_path, capsys):
     assert "uses _target_" in capsys.readouterr().err
     assert main(["reproduce", *TOY, f"model_path={tmp_path}", run]) == 1
     assert "is not a saved psmkit model" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ with the built-in plugins
+
+
+def test_builtin_baselines_end_to_end(tmp_path, capsys):
+    train_dir, train_run = run_dir(tmp_path, "train")
+    data = "dataset.exercise=scaption"
+    assert main(["train", "model=dmp", "evaluator=dtw", data, train_run]) == 0
+    assert "model saved to" in capsys.readouterr().out
+    model = f"model_path={train_dir / 'model'}"
+    eval_dir, eval_run = run_dir(tmp_path, "evaluate")
+    assert main(["evaluate", model, data, eval_run]) == 0
+    score = float(re.search(r"AUROC correct vs erroneous: (\d\.\d+)", capsys.readouterr().out).group(1))
+    assert score > 0.75  # DTW to the nearest therapist demonstration separates the synthetic errors
+    with (eval_dir / "evaluations.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 31 and {r["label"] for r in rows} == {"therapist", "correct", "erroneous"}
+    rep_dir, rep_run = run_dir(tmp_path, "reproduce")
+    assert main(["reproduce", model, data, "demo_index=3", "constraints=phase_velocity_limit", rep_run]) == 0
+    out = capsys.readouterr().out
+    assert "constraints: phase_velocity_limit" in out
+    duration = float(re.search(r"duration (\d+\.\d+) s", out).group(1))
+    table = np.loadtxt(rep_dir / "trajectory.csv", delimiter=",", skiprows=1)
+    assert table[-1, 0] - table[0, 0] == pytest.approx(duration, abs=1e-3)
+
+
+def test_main_job_on_the_quick_preset_trains_the_psm(tmp_path, capsys):
+    # The PSM (the default model) on the quick preset; graded with DTW, the built-in evaluator
+    # available today (the default evaluator psm_penalty is not part of this release yet).
+    out_dir, run = run_dir(tmp_path, "run")
+    assert main(["run", "experiment=quick", "evaluator=dtw", run]) == 0
+    metrics = json.loads((out_dir / "metrics.json").read_text())
+    [(exercise, result)] = metrics["exercises"].items()
+    assert exercise == "lateral_raise"
+    assert result["n_demonstrations"] == {"therapist": 3, "correct": 10, "erroneous": 18}
+    assert 0.5 < result["auroc"] <= 1.0
+    assert metrics["components"]["model"]["name"] == "psm"
+    assert metrics["components"]["learner"] == {"name": "consistency"}
+    assert len(metrics["components"]["objectives"]) == 5
+    assert (out_dir / "models" / "lateral_raise" / "model.json").is_file()
+    assert f"report: {out_dir / 'report.md'}" in capsys.readouterr().out
