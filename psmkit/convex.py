@@ -43,7 +43,7 @@ class ProxQPSolver(PROXQP):
 
     Options are ``backend`` (``"sparse"``, the default, or ``"dense"``) and any
     attribute of ``proxsuite.proxqp.Settings`` (``eps_abs``, ``eps_primal_inf``,
-    ...); an unknown one raises ``AttributeError`` instead of being ignored.
+    ...); an unknown one raises :class:`~psmkit.errors.ConfigError` instead of being ignored.
     Each solve starts cold. Variable bounds are passed as inequality rows.
     """
 
@@ -70,6 +70,8 @@ class ProxQPSolver(PROXQP):
         lower = np.full(upper.shape, -np.inf)
         solver.init(H, data[cp.settings.Q], A, data[cp.settings.B], C, lower, upper)
         for key, value in options.items():
+            if key.startswith("_") or not hasattr(solver.settings, key):
+                raise ConfigError(f"unknown proxqp setting {key!r}; see proxsuite.proxqp Settings")
             setattr(solver.settings, key, value)
         solver.settings.verbose = verbose
         solver.solve()
