@@ -26,6 +26,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
 
 import cvxpy as cp
 import numpy as np
@@ -78,14 +79,33 @@ class ProxQPSolver(PROXQP):
         return solver.results
 
 
+def _osqp_polish_key() -> str:
+    """OSQP 1.x renamed ``polish`` to ``polishing`` (the old name warns)."""
+    try:
+        return "polishing" if int(version("osqp").split(".")[0]) >= 1 else "polish"
+    except (PackageNotFoundError, ValueError):
+        return "polishing"
+
+
 #: Solver names accepted in configs, with the CVXPY solver and the options that make them agree.
-#: ProxQP's infeasibility thresholds default to 1e-4, the size of the PSM's ``xdot^2 >= eps`` rows.
+#: ProxQP's and OSQP's infeasibility thresholds default to 1e-4, the size of the PSM's
+#: ``xdot^2 >= eps`` rows: with them, feasible PSM QPs came back "infeasible" or "unbounded".
 SOLVERS: dict[str, tuple[str | PROXQP, dict]] = {
     "proxqp": (
         ProxQPSolver(),
         {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 100000, "eps_primal_inf": 1e-10, "eps_dual_inf": 1e-10},
     ),
-    "osqp": ("OSQP", {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 400000, "polish": True}),
+    "osqp": (
+        "OSQP",
+        {
+            "eps_abs": 1e-10,
+            "eps_rel": 1e-10,
+            "max_iter": 400000,
+            "eps_prim_inf": 1e-10,
+            "eps_dual_inf": 1e-10,
+            _osqp_polish_key(): True,
+        },
+    ),
     "clarabel": ("CLARABEL", {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}),
 }
 
