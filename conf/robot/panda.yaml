@@ -1,5 +1,7 @@
-# Franka Emika Panda from example-robot-data. The four arm joints drive the
-# first four robot joints; the others are held at their neutral value.
+# Franka Emika Panda from the example-robot-data package (its installed
+# share/example-robot-data/robots/panda_description/urdf/panda.urdf). The four
+# arm joints drive the first four robot joints; joints 5-7 and the fingers are
+# locked at their neutral value (override with `locked: {panda_joint6: 1.0}`).
 name: panda
 source: example_robot_data
 model: panda
@@ -7,5 +9,6 @@ joint_map:
   shoulder_abduction: panda_joint1
   shoulder_flexion: panda_joint2
   shoulder_int_rotation: panda_joint3
-  elbow_flexion: panda_joint4
+  # The Panda's elbow bends the other way: its range is [-3.07, -0.07] rad.
+  elbow_flexion: {joint: panda_joint4, sign: -1}
 acceleration_limit: 10.0

@@ -1,5 +1,7 @@
-# Universal Robots UR5 from example-robot-data. The four arm joints drive the
-# first four robot joints; the others are held at their neutral value.
+# Universal Robots UR5 from the example-robot-data package (its installed
+# share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf). The four
+# arm joints drive the first four robot joints; wrist 2 and 3 are locked at
+# their neutral value.
 name: ur5
 source: example_robot_data
 model: ur5
