@@ -18,6 +18,7 @@ MODULES: tuple[str, ...] = (
     "psm",
     "table1",
     "phase_velocity",
+    "robot_limits",
     "learners",
     "synthetic",
     "dataset_files",

@@ -30,6 +30,7 @@ from __future__ import annotations
 import bisect
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -67,6 +68,126 @@ def _stack(blocks: Sequence[LinearConstraints], n_params: int, source: str) -> L
         [label for b in blocks for label in b.labels],
         source,
     )
+
+
+def _restrict(block: LinearConstraints, free: np.ndarray, columns: np.ndarray, values: np.ndarray) -> LinearConstraints:
+    """``block`` over the ``free`` parameters with ``p[columns] = values`` held fixed.
+
+    Rows left without a free parameter are dropped when they hold (the fixed block
+    was solved with them) and kept, as constant rows, when they do not.
+    """
+    if not block.A.shape[0]:
+        return replace(block, A=np.zeros((0, free.size)))
+    constant = block.A[:, columns] @ values
+    A = block.A[:, free]
+    lower, upper = block.lower - constant, block.upper - constant
+    tolerance = 1e-9 * np.maximum(1.0, np.abs(constant))
+    empty = ~np.any(A != 0, axis=1)
+    holds = (lower <= tolerance) & (upper >= -tolerance)
+    keep = ~(empty & holds)
+    select = getattr(block, "select", None)
+    if select is None:
+        labels = [label for label, k in zip(block.labels, keep) if k]
+        return LinearConstraints(A[keep], lower[keep], upper[keep], labels, block.source)
+    return replace(select(keep), A=A[keep], lower=lower[keep], upper=upper[keep])
+
+
+def _worst_phases(blocks: Sequence[LinearConstraints], p: np.ndarray, fine: np.ndarray) -> np.ndarray:
+    """Phases where rows built on the ``fine`` grid fail: per block, each run of failing
+    fine-grid phases contributes six spread phases and its worst one (the cuts of a cutting-plane step)."""
+    cuts = []
+    for block in blocks:
+        if not block.A.shape[0]:
+            continue
+        value = block.A @ p
+        scale = np.maximum(1.0, np.abs(np.where(np.isfinite(block.upper), block.upper, block.lower)))
+        excess = np.maximum(value - block.upper, block.lower - value) / scale
+        bad = np.flatnonzero(excess > 1e-6)
+        if not bad.size:
+            continue
+        worst = np.zeros(fine.size)
+        for row in bad:
+            label = block.labels[row]
+            if "x=" not in label:
+                continue
+            shown = float(label.rsplit("x=", 1)[1].split()[0])
+            k = int(np.argmin(np.abs(fine - shown)))
+            worst[k] = max(worst[k], excess[row])
+        index = np.flatnonzero(worst > 0)
+        if not index.size:
+            continue
+        runs = np.split(index, np.flatnonzero(np.diff(index) > 1) + 1)
+        for run in runs:
+            spread = run[np.linspace(0, run.size - 1, min(run.size, 6)).round().astype(int)]
+            cuts += [*fine[spread], fine[run[np.argmax(worst[run])]]]
+    return np.unique(np.array(cuts))
+
+
+def _explain_infeasible(
+    hard: Sequence[LinearConstraints], soft: Sequence[LinearConstraints], n_params: int, error: InfeasibleError
+) -> InfeasibleError:
+    """An :class:`InfeasibleError` that says which constraint-set rows cannot hold.
+
+    Solves the elastic LP ``min sum s`` with every constraint-set row relaxed by
+    ``s >= 0`` (scaled by its bound) and the structural rows kept hard; the rows
+    left with slack are described by their block's ``describe(rows, excess)``
+    (e.g. ``robot_limits``: joint, limit and part of the movement) or by their labels.
+    """
+    import cvxpy as cp
+
+    p = cp.Variable(n_params)
+    rows: list = []
+    for block in hard:
+        if not block.A.shape[0]:
+            continue
+        eq = block.lower == block.upper
+        if eq.any():
+            rows.append(block.A[eq] @ p == block.lower[eq])
+        up, low = ~eq & np.isfinite(block.upper), ~eq & np.isfinite(block.lower)
+        if up.any():
+            rows.append(block.A[up] @ p <= block.upper[up])
+        if low.any():
+            rows.append(block.A[low] @ p >= block.lower[low])
+    slacks, objective = [], 0
+    for block in soft:
+        m = block.A.shape[0]
+        if not m:
+            slacks.append(None)
+            continue
+        s = cp.Variable(m, nonneg=True)
+        scale = np.maximum(1.0, np.abs(np.where(np.isfinite(block.upper), block.upper, block.lower)))
+        up, low = np.isfinite(block.upper), np.isfinite(block.lower)
+        if up.any():
+            rows.append(block.A[up] @ p <= block.upper[up] + cp.multiply(scale[up], s[up]))
+        if low.any():
+            rows.append(block.A[low] @ p >= block.lower[low] - cp.multiply(scale[low], s[low]))
+        slacks.append((s, scale))
+        objective = objective + cp.sum(s)
+    problem = cp.Problem(cp.Minimize(objective), rows)
+    try:
+        problem.solve(solver="CLARABEL")
+    except cp.error.SolverError:
+        return error
+    if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        return InfeasibleError(f"{error}; the structural constraints (start, goal, continuity, xdot^2 > 0) alone cannot hold")
+    parts = []
+    for block, entry in zip(soft, slacks):
+        if entry is None:
+            continue
+        s, scale = entry
+        excess = np.asarray(s.value, dtype=float) * scale
+        bad = np.flatnonzero(excess > 1e-7 * scale)
+        if not bad.size:
+            continue
+        describe = getattr(block, "describe", None)
+        if describe is not None:
+            parts.append(describe(bad, excess[bad]))
+        else:
+            worst = bad[np.argsort(-excess[bad])][:3]
+            parts.append(f"{block.source}: " + "; ".join(block.labels[r] for r in worst))
+    if not parts:
+        return error
+    return InfeasibleError(f"{error}. " + " ".join(parts))
 
 
 class PSMPlan:
@@ -143,6 +264,20 @@ class PSMPlan:
         phase = np.array([np.concatenate([[xi], self.lateral(float(xi))[0]]) for xi in x])
         return self.space.transform.from_phase(phase)
 
+    def joint_path(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint positions and their first and second phase derivatives at phases x.
+
+        Returns ``q``, ``dq/dx`` and ``d2q/dx2``, each shape (len(x), n); along the
+        plan ``qd = dq/dx xdot`` and ``qdd = d2q/dx2 xdot^2 + dq/dx u``.
+        """
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        n = self.V.shape[0]
+        phase, slope, bend = np.zeros((x.size, n)), np.zeros((x.size, n)), np.zeros((x.size, n))
+        phase[:, 0], slope[:, 0] = x, 1.0
+        for k, xi in enumerate(x):
+            phase[k, 1:], slope[k, 1:], bend[k, 1:] = self.lateral(float(xi))
+        return phase @ self.V.T, slope @ self.V.T, bend @ self.V.T
+
     def timing(self, points: int = 2000) -> tuple[np.ndarray, np.ndarray]:
         """Planned time as a function of phase: ``(x, t)``, each shape (points,).
 
@@ -177,6 +312,12 @@ class PSMController:
         Pose the terminal law holds once the phase reaches the goal (default: the plan's end pose).
     terminal_stiffness : float, optional
         Stiffness of the critically damped terminal PD (default 4x ``stiffness``).
+    terminal_limits : dict, optional
+        ``{"velocity": (n,), "acceleration": (n,)}`` joint bounds [rad/s, rad/s^2]
+        the terminal law keeps to (default: ``plan.info["terminal_limits"]``,
+        set by constraint sets such as ``robot_limits``). With them the PD
+        becomes a cascade ``qdd = clip(D (clip(P/D e, +-v) - qd), +-a)``, the
+        same law wherever neither bound is reached.
     """
 
     def __init__(
@@ -186,6 +327,7 @@ class PSMController:
         damping: float,
         goal: np.ndarray | None = None,
         terminal_stiffness: float | None = None,
+        terminal_limits: dict[str, np.ndarray] | None = None,
     ) -> None:
         self.plan = plan
         self.stiffness = float(stiffness)
@@ -201,6 +343,9 @@ class PSMController:
         u_goal = plan.effort(plan.x_goal)
         at_rest = plan.energy(plan.x_goal) < 1e-9
         self.handover_phase = plan.x_goal - (max(-u_goal, 0.0) / self.damping**2 if at_rest else 0.0)
+        limits = plan.info.get("terminal_limits") if terminal_limits is None else terminal_limits
+        self.terminal_velocity = None if limits is None else np.asarray(limits["velocity"], dtype=float)
+        self.terminal_acceleration = None if limits is None else np.asarray(limits["acceleration"], dtype=float)
 
     def __call__(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         q_phase = q @ self.V
@@ -208,7 +353,12 @@ class PSMController:
         x = float(q_phase[0])
         if self.terminal or x >= self.handover_phase:
             self.terminal = True
-            return self.terminal_stiffness * (self.goal - q) - self.terminal_damping * qd
+            if self.terminal_velocity is None:
+                return self.terminal_stiffness * (self.goal - q) - self.terminal_damping * qd
+            gain = self.terminal_stiffness / self.terminal_damping
+            target = np.clip(gain * (self.goal - q), -self.terminal_velocity, self.terminal_velocity)
+            command = self.terminal_damping * (target - qd)
+            return np.clip(command, -self.terminal_acceleration, self.terminal_acceleration)
         position, velocity, acceleration = self.plan.reference(max(x, self.plan.x_start))
         position[0] = x
         command = acceleration + self.stiffness * (position - q_phase) + self.damping * (velocity - qd_phase)
@@ -510,30 +660,116 @@ class PhaseSpaceModel(TrajectoryModel):
             f"start {np.round(start, 4).tolist()}, goal {None if goal is None else np.round(goal, 4).tolist()}"
         )
         weight_values = self.weights if weights is None else np.asarray(weights, dtype=float)
-        terms, index = self.terms(bound)
-        per_segment = self.options["positivity_points"]
         info: dict[str, Any] = {"constraints": [c.name for c in constraints], "timing_scale": scale}
-        extra = np.zeros(0)
+        states = (start, start_velocity, goal, goal_velocity)
+        base = {"model": self, "start": start, "goal": goal, "phase_axes": space.transform.V}
         began = time.perf_counter()
-        for _round in range(4):
-            grid = np.unique(np.concatenate([self.phase_grid(bound, per_segment), extra]))
-            structural = self.structural_constraints(bound, start, start_velocity, goal, goal_velocity, grid)
-            sets = [structural] + [c.build(bound, {"grid": grid, "model": self}) for c in constraints]
-            qp = WeightedQP(terms, sets, space.n_params, self.options["solver"], context_text)
-            solution = qp.solve(weight_values[index])
+        # Stage 1, shape: structural rows, every path-free row (sets that need the path give
+        # their shape rows only). Shape and timing decouple, so this fixes the lateral block.
+        p, solution, sets = self._solve_refined(bound, weight_values, constraints, base, states, context_text)
+        info["stages"] = ["shape"]
+        path_sets = [c for c in constraints if getattr(c, "needs_path", False)]
+        if path_sets:
+            # Stage 2, timing: with the path fixed, rows that need it (joint speed, acceleration,
+            # torque) are linear in the timing block. Scale the timing targets first so a binding
+            # limit stretches the motion evenly; skip the stage if the shape-stage timing already fits.
+            shape_plan = PSMPlan(bound, p, {})
+            timing_context = {**base, "plan": shape_plan, "path": shape_plan.joint_path}
             fine = self.phase_grid(bound, self.options["verify_points"])
-            violated = self._violations(bound, solution.p, fine, start, start_velocity, goal, goal_velocity, constraints)
-            if violated.size == 0:
-                break
-            extra = np.concatenate([extra, violated])
-        else:
-            raise InfeasibleError(f"grid constraints still fail between grid points after refinement ({context_text})")
+            stretch = min(
+                (float(c.timing_scale(shape_plan, {**timing_context, "grid": fine})) for c in path_sets if hasattr(c, "timing_scale")),
+                default=1.0,
+            )
+            stretch = min(max(stretch, 0.0), 1.0)
+            info["limit_timing_scale"] = stretch
+            violated = self._violations(bound, p, fine, *states, constraints, timing_context)
+            if stretch < 1.0 or violated.size:
+                if stretch < 1.0:
+                    bound = bound.with_timing_scale(scale * stretch)
+                    info["timing_scale"] = scale * stretch
+                lateral = np.arange(space.n_timing, space.n_params)
+                p, solution, sets = self._solve_refined(
+                    bound, weight_values, constraints, timing_context, states, context_text,
+                    fixed=(lateral, p[lateral]),
+                )
+                info["stages"].append("timing")
+        plan = PSMPlan(bound, p, info)
+        bounds = [c.terminal_limits(plan.goal_pose if goal is None else goal, self.joint_names) for c in constraints if hasattr(c, "terminal_limits")]
+        if bounds:
+            info["terminal_limits"] = {k: np.min([b[k] for b in bounds], axis=0) for k in ("velocity", "acceleration")}
         info.update(solve_time=time.perf_counter() - began, objective=solution.objective, qp_rows=int(sum(s.A.shape[0] for s in sets)))
-        return PSMPlan(bound, solution.p, info)
+        return plan
 
-    def _violations(self, space, p, fine, start, start_velocity, goal, goal_velocity, constraints) -> np.ndarray:
+    def _solve_refined(
+        self,
+        bound: PSMSpace,
+        weight_values: np.ndarray,
+        constraints: Sequence[ConstraintSet],
+        context: dict[str, Any],
+        states: tuple,
+        context_text: str,
+        fixed: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, Any, list[LinearConstraints]]:
+        """Solve on the phase grid, verify on the fine grid, add the phases where rows fail; repeat.
+
+        ``fixed = (columns, values)`` holds those parameters at the values and solves
+        over the others only (the timing stage: 6 variables for 5 segments).
+        Sets that need the path (many rows per phase: joints x limits) get rows only
+        at phases where the fine-grid check found them violated (a few per failing
+        run, see :func:`_worst_phases`): a cutting-plane scheme, exact for these
+        convex rows, that keeps the QP small when few limits bind.
+        Returns the full parameter vector, the QP solution and the rows used.
+        """
+        space = bound
+        P = space.n_params
+        terms, index = self.terms(bound)
+        free = np.arange(P)
+        weights = weight_values[index]
+        if fixed is not None:
+            # The small QP over the free block: one stacked term with the weights folded in
+            # (no re-solve with new weights happens here, and CVXPY compiles one term fast).
+            columns, values = fixed
+            free = np.setdiff1d(free, columns)
+            root = np.sqrt(weights)
+            L = np.vstack([w * L[:, free] for w, (L, _) in zip(root, terms)])
+            r = np.concatenate([w * (r - L_[:, columns] @ values) for w, (L_, r) in zip(root, terms)])
+            terms, weights = [(L, r)], np.ones(1)
+        per_segment = self.options["positivity_points"]
+        extra = np.zeros(0)
+        lazy = np.zeros(0)
+        for _round in range(8):
+            grid = np.unique(np.concatenate([self.phase_grid(bound, per_segment), extra]))
+            structural = self.structural_constraints(bound, *states, grid)
+            sets = [structural] + [
+                c.build(bound, {**context, "grid": lazy if getattr(c, "needs_path", False) else grid})
+                for c in constraints
+            ]
+            blocks = sets if fixed is None else [_restrict(b, free, *fixed) for b in sets]
+            qp = WeightedQP(terms, blocks, free.size, self.options["solver"], context_text)
+            try:
+                solution = qp.solve(weights)
+            except InfeasibleError as error:
+                raise _explain_infeasible(blocks[:1], blocks[1:], free.size, error) from error
+            p = solution.p if fixed is None else np.zeros(P)
+            if fixed is not None:
+                p[free] = solution.p
+                p[fixed[0]] = fixed[1]
+            fine = self.phase_grid(bound, self.options["verify_points"])
+            plain = [c for c in constraints if not getattr(c, "needs_path", False)]
+            violated = self._violations(bound, p, fine, *states, plain, context)
+            cuts = _worst_phases(
+                [c.build(bound, {**context, "grid": fine}) for c in constraints if getattr(c, "needs_path", False)], p, fine
+            )
+            if violated.size == 0 and cuts.size == 0:
+                return p, solution, sets
+            extra = np.concatenate([extra, violated])
+            lazy = np.unique(np.concatenate([lazy, cuts]))
+        raise InfeasibleError(f"grid constraints still fail between grid points after refinement ({context_text})")
+
+    def _violations(self, space, p, fine, start, start_velocity, goal, goal_velocity, constraints, context=None) -> np.ndarray:
         structural = self.structural_constraints(space, start, start_velocity, goal, goal_velocity, fine)
-        sets = [structural] + [c.build(space, {"grid": fine, "model": self}) for c in constraints]
+        context = {"model": self} if context is None else context
+        sets = [structural] + [c.build(space, {**context, "grid": fine}) for c in constraints]
         bad = []
         for block in sets:
             if not block.A.shape[0]:
@@ -586,7 +822,20 @@ class PhaseSpaceModel(TrajectoryModel):
             phase=x, planned_duration=planned, settled=settled, goal=control.goal,
             phase_range=(plan.x_start, plan.x_goal), plan=plan,
         )
-        return Trajectory(t, q, qd, qdd, self.joint_names, info)
+        trajectory = Trajectory(t, q, qd, qdd, self.joint_names, info)
+        # Constraint sets that can check a rollout (robot_limits: Pinocchio on q, qd, qdd, rnea
+        # torques) verify the whole motion, terminal law included.
+        for constraint in constraints:
+            verify = getattr(constraint, "verify", None)
+            if verify is not None:
+                report = verify(trajectory)
+                info.setdefault("verification", {})[constraint.name] = report
+                info["limit_report"] = report
+                fractions = info.setdefault("limit_fractions", {})
+                for joint, per in report["fractions"].items():
+                    for kind, value in per.items():
+                        fractions.setdefault(joint, {})[kind] = max(value, fractions.get(joint, {}).get(kind, 0.0))
+        return trajectory
 
     # -- model files --------------------------------------------------------------------
     def to_data(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
