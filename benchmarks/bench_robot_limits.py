@@ -52,7 +52,7 @@ def main() -> None:
     for size in (50, 100, 200, 400, 800, 1600):
         grid = np.linspace(plan.x_start, plan.x_goal, size + 1)[1:]
         context = {"model": model, "grid": grid, "path": plan.joint_path, "phase_axes": plan.V}
-        elapsed = median_time(lambda: torque_only.build(plan.space, context), args.repeats)
+        elapsed = median_time(lambda c=context: torque_only.build(plan.space, c), args.repeats)
         base = base or elapsed
         print(f"{size:>8} {1e3 * elapsed:>11.2f} {1e6 * elapsed / size:>15.1f} {elapsed / base:>7.2f}")
 

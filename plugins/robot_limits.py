@@ -430,7 +430,8 @@ class RobotLimits(ConstraintSet):
 
     def __repr__(self) -> str:
         on = ", ".join(k for k in KINDS if self.enabled[k]) or "none"
-        robot = self._robot.name if self._robot is not None else self.robot_spec if isinstance(self.robot_spec, str) else dict(self.robot_spec or {}).get("name", "robot")
+        spec = self.robot_spec
+        robot = self._robot.name if self._robot is not None else spec.get("name", "robot") if isinstance(spec, Mapping) else str(spec)
         return f"RobotLimits(robot={robot!r}, limits=[{on}], scales={self.scales}, margin={self.margin})"
 
 
