@@ -129,6 +129,22 @@ def test_ranks_erroneous_worse(demos):
     assert roc_auc_score([0] * 4 + [1] * 4, penalties) == 1.0
 
 
+def test_auroc_on_the_synthetic_lateral_raise():
+    """Train on the 3 therapist demonstrations, score correct against erroneous.
+
+    Measured AUROC (roc_auc_score, erroneous positive): 0.88 nearest, raw radians (the
+    default); 0.82 z-normalised. The thresholds sit below.
+    """
+    demos = psmkit.load_dataset("synthetic", exercise="lateral_raise")
+    training = [d for d in demos if d.label == "therapist"]
+    tests = [d for d in demos if d.label in ("correct", "erroneous")]
+    labels = [d.label == "erroneous" for d in tests]
+    for options, threshold in (({}, 0.83), ({"normalize": True}, 0.75)):
+        evaluator = DTWEvaluator(**options).fit(training)
+        auroc = roc_auc_score(labels, [evaluator.score(d).penalty for d in tests])
+        assert auroc >= threshold, (options, auroc)
+
+
 @pytest.mark.parametrize(
     ("options", "message"),
     [

@@ -354,3 +354,19 @@ def test_evaluator_errors_and_round_trip(demos):
     assert restored.score(demos[2]).penalty == evaluator.score(demos[2]).penalty
     with pytest.raises(ModelFormatError, match="data version None is not supported"):
         GMMLikelihoodEvaluator.from_data(arrays, {})
+
+
+def test_auroc_on_the_synthetic_lateral_raise():
+    """Train on the 3 therapist demonstrations, score correct against erroneous.
+
+    Measured AUROC (roc_auc_score, erroneous positive): 0.83 (distance), 0.87 (nll); the
+    thresholds sit below.
+    """
+    demos = psmkit.load_dataset("synthetic", exercise="lateral_raise")
+    training = [d for d in demos if d.label == "therapist"]
+    tests = [d for d in demos if d.label in ("correct", "erroneous")]
+    labels = [d.label == "erroneous" for d in tests]
+    for metric, threshold in (("distance", 0.78), ("nll", 0.8)):
+        evaluator = GMMLikelihoodEvaluator(metric=metric).fit(training)
+        auroc = roc_auc_score(labels, [evaluator.score(d).penalty for d in tests])
+        assert auroc >= threshold, (metric, auroc)
