@@ -165,7 +165,34 @@ def _reproduce(
         f"duration {trajectory.duration:.3f} s (demonstration {demo.duration:.3f} s), "
         f"{len(trajectory.t)} samples, largest final joint error {goal_error:.4g} rad"
     )
+    report = trajectory.info.get("limit_report")
+    if report:
+        console.print(format_limit_report(report))
     console.print(f"trajectory written to {_shown(path)}")
+
+
+def format_limit_report(report: dict[str, Any]) -> str:
+    """Peak-to-limit fractions per joint and limit kind (``Trajectory.info["limit_report"]``) as text.
+
+    A cell reads ``fraction (peak / limit unit)``; a fraction above 1 exceeds the limit.
+    """
+    peaks = report.get("peaks", {})
+    kinds = list(dict.fromkeys(kind for per_joint in peaks.values() for kind in per_joint))
+    header = ["joint", *kinds]
+    rows = []
+    for joint, per_joint in peaks.items():
+        cells = [joint]
+        for kind in kinds:
+            entry = per_joint.get(kind)
+            cells.append(
+                "-" if entry is None
+                else f"{entry['fraction']:.3f} ({abs(entry['peak']):.3g}/{abs(entry['limit']):.3g} {entry.get('unit', '')})"
+            )
+        rows.append(cells)
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    lines = [f"peak / limit on robot {report.get('robot', '?')} (verified on the rolled-out motion):"]
+    lines += ["  ".join(str(c).ljust(w) for c, w in zip(r, widths)) for r in [header, *rows]]
+    return "\n".join(lines)
 
 
 def _run(
@@ -206,6 +233,23 @@ def _run(
     console.print(table)
     mean = metrics["mean_auroc"]
     console.print(f"mean AUROC {'n/a' if mean is None else f'{mean:.3f}'}")
+    summary = metrics.get("summary") or {}
+    if summary.get("rmse") or summary.get("auroc"):
+        overview = Table(title="summary: means over exercises")
+        for column in ("", "RMSE [rad]", "DTW", "duration [s]", "AUROC", "spread correct"):
+            overview.add_column(column, justify="left" if not column else "right")
+        names = list(dict.fromkeys([*summary.get("rmse", {}), *summary.get("auroc", {})]))
+        for name in names:
+            overview.add_row(
+                name,
+                *(
+                    f"{summary[key][name]:.4g}" if name in summary.get(key, {}) else ""
+                    for key in ("rmse", "dtw", "duration", "auroc", "spread_correct")
+                ),
+            )
+        for name, value in summary.get("limited_duration", {}).items():
+            overview.add_row(name, "", "", f"{value:.4g}", "", "")
+        console.print(overview)
     console.print(f"report: {_shown(output_dir / REPORT_FILE)}  metrics: {_shown(output_dir / METRICS_FILE)}")
 
 

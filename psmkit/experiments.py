@@ -30,6 +30,7 @@ import numpy as np
 from psmkit.demonstration import Demonstration, Trajectory
 from psmkit.errors import ConfigError
 from psmkit.interfaces import Evaluation
+from psmkit.metrics import auroc
 from psmkit.registry import Registry
 from psmkit.runconfig import component, load_dataset_from_config, train_from_config
 
@@ -51,22 +52,6 @@ EVALUATIONS_JSON = "evaluations.json"
 
 #: Called as ``progress(description, completed, total)`` while the job runs.
 ProgressCallback = Callable[[str, int, int], None]
-
-
-def auroc(negatives: Sequence[float], positives: Sequence[float]) -> float | None:
-    """Area under the ROC curve of scores: the probability that a positive scores higher.
-
-    ``positives`` are the executions that should score high (erroneous ones),
-    ``negatives`` those that should score low (correct ones); ties count one
-    half. None if either set is empty.
-    """
-    negative = np.asarray(negatives, dtype=float)
-    positive = np.asarray(positives, dtype=float)
-    if negative.size == 0 or positive.size == 0:
-        return None
-    greater = (positive[:, None] > negative[None, :]).sum()
-    ties = (positive[:, None] == negative[None, :]).sum()
-    return float((greater + 0.5 * ties) / (positive.size * negative.size))
 
 
 def evaluation_rows(evaluations: Sequence[Evaluation], **extra: Any) -> list[dict[str, Any]]:
@@ -140,13 +125,15 @@ def run_experiment(
     registry: Registry | None = None,
     progress: ProgressCallback | None = None,
 ) -> dict[str, Any]:
-    """Train and grade per exercise; write metrics, evaluations and a report into ``output_dir``.
+    """Run both experiments per exercise; write metrics, evaluations, figures and the report.
 
     Parameters
     ----------
     config : mapping
-        A composed config as a plain dict (``experiment`` holds ``exercises``,
-        ``negative_label``, ``positive_label``, ``save_models``).
+        A composed config as a plain dict. ``experiment`` holds ``exercises``,
+        ``negative_label``, ``positive_label``, ``save_models``, ``figures``,
+        ``reproduction`` (see :func:`psmkit.studies.reproduction_study`; null
+        skips experiment 1) and ``evaluation`` (``baselines``: evaluator names).
     output_dir : Path
         The run directory.
     progress : callable, optional
@@ -157,15 +144,20 @@ def run_experiment(
     dict
         The content of ``metrics.json``.
     """
+    from psmkit.studies import evaluation_study, reproduction_study
+
     started = time.perf_counter()
     experiment = dict(config.get("experiment") or {})
     negative_label = experiment.get("negative_label", "correct")
     positive_label = experiment.get("positive_label", "erroneous")
     if negative_label == positive_label:
         raise ConfigError(f"experiment labels must differ, both are {negative_label!r}")
+    reproduction_settings = experiment.get("reproduction")
+    evaluation_settings = experiment.get("evaluation") or {}
     output_dir.mkdir(parents=True, exist_ok=True)
     groups = _exercise_groups(config, registry)
-    total = 3 * len(groups)
+    per_exercise = 3 + (1 if reproduction_settings else 0)
+    total = per_exercise * len(groups) + 1
     step = 0
 
     def advance(description: str) -> None:
@@ -175,9 +167,13 @@ def run_experiment(
             progress(description, step, total)
 
     results: dict[str, Any] = {}
+    reproduction: dict[str, Any] = {}
+    evaluation: dict[str, Any] = {}
     components: dict[str, Any] = {"model": component(config, "model"), "dataset": config.get("dataset")}
     all_rows: list[dict[str, Any]] = []
     all_evaluations: list[Evaluation] = []
+    figures: dict[str, str] = {}
+    figure_data: list[tuple[str, Any, Any, Any]] = []
     for exercise, load in groups:
         clock = time.perf_counter()
         demos = load()
@@ -186,22 +182,29 @@ def run_experiment(
         clock = time.perf_counter()
         trained = train_from_config(config, demos, registry=registry)
         train_s = time.perf_counter() - clock
-        advance(f"{exercise}: trained")
-        clock = time.perf_counter()
-        if trained.evaluator is None:
-            raise ConfigError("the main job grades executions: choose an evaluator, e.g. evaluator=psm_penalty")
-        evaluations = trained.evaluator.score_many(demos)
-        evaluate_s = time.perf_counter() - clock
-        advance(f"{exercise}: graded {len(evaluations)} demonstrations")
-        # what training actually used (a model without objectives uses no learner)
+        advance(f"{exercise}: trained {trained.model.name}")
         components = {k: v for k, v in trained.config.items() if k != "training_demonstrations"}
         if experiment.get("save_models", True):
             trained.save(output_dir / "models" / exercise)
-        penalties: dict[str, list[float]] = {}
-        for evaluation in evaluations:
-            penalties.setdefault(evaluation.label, []).append(float(evaluation.penalty))
+        if reproduction_settings:
+            study = reproduction_study(exercise, demos, trained, reproduction_settings, registry=registry)
+            reproduction[exercise] = {k: v for k, v in study.items() if not k.startswith("_")}
+            figure_data.append(("reproduction", exercise, study["_trajectories"], trained))
+            advance(f"{exercise}: reproduced with {', '.join(study['models'])}")
+        clock = time.perf_counter()
+        graded = evaluation_study(
+            exercise, demos, trained, evaluation_settings,
+            negative_label=negative_label, positive_label=positive_label, registry=registry,
+        )
+        evaluate_s = time.perf_counter() - clock
+        evaluation[exercise] = graded["evaluators"]
+        primary = trained.evaluator.name
+        evaluations = graded["_evaluations"][primary]
+        figure_data.append(("feedback", exercise, (graded["_graded"], evaluations), trained))
+        advance(f"{exercise}: graded {len(evaluations)} demonstrations with {', '.join(graded['evaluators'])}")
+        penalties = graded["evaluators"][primary]["penalties"]
         results[exercise] = {
-            "auroc": auroc(penalties.get(negative_label, []), penalties.get(positive_label, [])),
+            "auroc": graded["evaluators"][primary]["auroc"],
             "n_demonstrations": {label: len(values) for label, values in penalties.items()},
             "penalties": penalties,
             "mean_penalty": {label: float(np.mean(values)) for label, values in penalties.items()},
@@ -214,6 +217,9 @@ def run_experiment(
         }
         all_rows.extend(evaluation_rows(evaluations, exercise=exercise))
         all_evaluations.extend(evaluations)
+    if experiment.get("figures", True):
+        figures = _write_figures(figure_data, evaluation, output_dir, negative_label, positive_label)
+    advance("figures and report")
     scores = [r["auroc"] for r in results.values() if r["auroc"] is not None]
     metrics = {
         "experiment": experiment.get("name", "default"),
@@ -221,6 +227,10 @@ def run_experiment(
         "components": components,
         "exercises": results,
         "mean_auroc": float(np.mean(scores)) if scores else None,
+        "reproduction": reproduction,
+        "evaluation": evaluation,
+        "summary": _summary(reproduction, evaluation),
+        "figures": figures,
         "timings_s": {"total": time.perf_counter() - started},
     }
     from psmkit import __version__
@@ -232,40 +242,156 @@ def run_experiment(
     return metrics
 
 
+def _summary(reproduction: Mapping[str, Any], evaluation: Mapping[str, Any]) -> dict[str, Any]:
+    """Means over exercises: RMSE, DTW and duration per model, AUROC and spread per evaluator."""
+    summary: dict[str, Any] = {"rmse": {}, "dtw": {}, "duration": {}, "auroc": {}, "spread_correct": {}, "limited_duration": {}}
+    for result in reproduction.values():
+        for model, entry in result["models"].items():
+            for key in ("rmse", "dtw", "duration"):
+                if entry.get(key) is not None:
+                    summary[key].setdefault(model, []).append(entry[key])
+        for limit, entries in result.get("constrained", {}).items():
+            for model, entry in entries.items():
+                if entry.get("duration") is not None:
+                    summary["limited_duration"].setdefault(f"{model}/{limit}", []).append(entry["duration"])
+    for result in evaluation.values():
+        for evaluator, entry in result.items():
+            if entry.get("auroc") is not None:
+                summary["auroc"].setdefault(evaluator, []).append(entry["auroc"])
+            if entry.get("spread_correct") is not None:
+                summary["spread_correct"].setdefault(evaluator, []).append(entry["spread_correct"])
+    return {key: {name: float(np.mean(values)) for name, values in table.items()} for key, table in summary.items()}
+
+
+def _write_figures(
+    figure_data: Sequence[tuple[str, str, Any, Any]],
+    evaluation: Mapping[str, Any],
+    output_dir: Path,
+    negative_label: str,
+    positive_label: str,
+) -> dict[str, str]:
+    from psmkit.figures import feedback_figure, penalties_figure, reproduction_figure
+
+    written: dict[str, str] = {}
+    for kind, exercise, data, trained in figure_data:
+        if kind == "reproduction":
+            path = reproduction_figure(exercise, data, trained.joint_names, output_dir / f"reproduction_{exercise}.png", trained.model.name)
+            written[f"reproduction/{exercise}"] = path.name
+        elif kind == "feedback":
+            demos, evaluations = data
+            chosen = _feedback_example(demos, evaluations, positive_label)
+            if chosen is None:
+                continue
+            path = feedback_figure(exercise, chosen[0], chosen[1], trained.model, output_dir / f"feedback_{exercise}.png")
+            if path is not None:
+                written[f"feedback/{exercise}"] = path.name
+    if evaluation:
+        path = penalties_figure(evaluation, output_dir / "penalties.png", negative_label, positive_label)
+        written["penalties"] = path.name
+    return written
+
+
+def _feedback_example(demos: Sequence[Demonstration], evaluations: Sequence[Evaluation], positive_label: str) -> tuple[Demonstration, Evaluation] | None:
+    """An erroneous execution to explain: a path drift if there is one, else the worst."""
+    pairs = [(d, e) for d, e in zip(demos, evaluations) if d.label == positive_label]
+    if not pairs:
+        return None
+    drift = [p for p in pairs if p[0].metadata.get("error") == "path_drift"]
+    return max(drift or pairs, key=lambda p: p[1].penalty)
+
+
 def _fmt(value: float | None, digits: int = 3) -> str:
     return "n/a" if value is None else f"{value:.{digits}f}"
 
 
 def write_report(metrics: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
-    """Write the Markdown report of a run of the main job."""
+    """Write the Markdown report of a run of the main job (tables, then the figures)."""
     negative = metrics["labels"]["negative"]
     positive = metrics["labels"]["positive"]
     components = metrics["components"]
+    figures = metrics.get("figures", {})
     lines = [
         f"# psmkit run: {metrics['experiment']}",
         "",
         f"Model `{components['model']['name']}`, evaluator "
         f"`{(components.get('evaluator') or {}).get('name', 'none')}`, learner "
         f"`{(components.get('learner') or {}).get('name', 'none')}`, dataset "
-        f"`{(components.get('dataset') or {}).get('name', '?')}`; psmkit {metrics['psmkit_version']}.",
+        f"`{(components.get('dataset') or {}).get('name', '?')}`; psmkit {metrics['psmkit_version']}. "
+        f"Total time {metrics['timings_s']['total']:.1f} s.",
         "",
-        f"AUROC: probability that an {positive} execution has a higher penalty than a "
-        f"{negative} one (1 is perfect, 0.5 is chance). Mean over exercises: "
-        f"**{_fmt(metrics['mean_auroc'])}**.",
-        "",
-        f"| exercise | AUROC | n {negative} | n {positive} | mean penalty {negative} | "
-        f"mean penalty {positive} | train [s] | grade [ms/demo] |",
-        "|---|---|---|---|---|---|---|---|",
     ]
-    for exercise, result in metrics["exercises"].items():
-        counts = result["n_demonstrations"]
-        means = result["mean_penalty"]
-        timings = result["timings_s"]
-        lines.append(
-            f"| {exercise} | {_fmt(result['auroc'])} | {counts.get(negative, 0)} | {counts.get(positive, 0)} | "
-            f"{_fmt(means.get(negative), 4)} | {_fmt(means.get(positive), 4)} | {timings['train']:.2f} | "
-            f"{1000 * timings['evaluate_per_demonstration']:.1f} |"
-        )
+    reproduction = metrics.get("reproduction") or {}
+    if reproduction:
+        lines += [
+            "## Experiment 1: reproduction",
+            "",
+            "Each model is trained on the therapist's demonstrations and reproduces every held-out "
+            "correct demonstration from its start to its goal. RMSE [rad]: both trajectories "
+            "resampled to 100 points in normalised time; DTW [rad]: multi-dimensional DTW of the "
+            "same resampled paths; durations [s].",
+            "",
+            "| exercise | model | RMSE | DTW | duration | demonstration | failed |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for exercise, result in reproduction.items():
+            for model, entry in result["models"].items():
+                lines.append(
+                    f"| {exercise} | {model} | {_fmt(entry['rmse'], 4)} | {_fmt(entry['dtw'], 3)} | "
+                    f"{_fmt(entry['duration'], 3)} | {_fmt(entry['demonstration_duration'], 3)} | "
+                    f"{entry['n_failed']}/{entry['n']} |"
+                )
+        lines += [
+            "",
+            "Under limits: the phase-velocity limit and the robot's joint limits (peak phase speed "
+            "[rad/s]; worst peak-to-limit fraction over joints and limit kinds; 1 is at the limit).",
+            "",
+            "| exercise | limit | model | duration | x unconstrained | peak phase speed | worst peak/limit |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for exercise, result in reproduction.items():
+            for limit, entries in result.get("constrained", {}).items():
+                for model, entry in entries.items():
+                    worst = None
+                    if entry.get("peak_to_limit"):
+                        worst = max(v for row in entry["peak_to_limit"].values() for v in row.values())
+                    note = f" ({entry['n_failed']} not supported/failed)" if entry["n_failed"] else ""
+                    lines.append(
+                        f"| {exercise} | {limit} | {model}{note} | {_fmt(entry['duration'], 3)} | "
+                        f"{_fmt(entry.get('duration_ratio'), 2)} | {_fmt(entry['peak_phase_speed'], 3)} | {_fmt(worst, 3)} |"
+                    )
+        lines.append("")
+        lines += [f"![{key}]({name})" for key, name in figures.items() if key.startswith("reproduction/")]
+        lines.append("")
+    evaluation = metrics.get("evaluation") or {}
+    if evaluation:
+        lines += [
+            "## Experiment 2: evaluation",
+            "",
+            f"AUROC: probability that an {positive} execution has a higher penalty than a {negative} "
+            f"one (1 is perfect, 0.5 chance). Log penalties per set: min / mean / max; spread: the "
+            f"standard deviation of the {negative} set's log penalties.",
+            "",
+            f"| exercise | evaluator | AUROC | log penalty {negative} | log penalty {positive} | spread {negative} | ms/demo |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for exercise, result in evaluation.items():
+            for evaluator, entry in result.items():
+                cells = []
+                for label in (negative, positive):
+                    summary = entry["log_penalty"].get(label) or {}
+                    cells.append(
+                        f"{_fmt(summary.get('min'), 2)} / {_fmt(summary.get('mean'), 2)} / {_fmt(summary.get('max'), 2)}"
+                        if summary else "n/a"
+                    )
+                lines.append(
+                    f"| {exercise} | {evaluator} | {_fmt(entry['auroc'])} | {cells[0]} | {cells[1]} | "
+                    f"{_fmt(entry['spread_correct'], 3)} | {entry['score_ms']:.1f} |"
+                )
+        lines.append("")
+        if "penalties" in figures:
+            lines += [f"![log penalties]({figures['penalties']})", ""]
+        lines += [f"![{key}]({name})" for key, name in figures.items() if key.startswith("feedback/")]
+        lines.append("")
     flagged = sorted(
         (r for r in rows if r["label"] == positive and r.get("top_feedback")),
         key=lambda r: -r["penalty"],
@@ -273,7 +399,6 @@ def write_report(metrics: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], 
     if flagged:
         lines += ["", f"## Feedback on the {positive} executions with the highest penalties", ""]
         lines += [f"- {r.get('exercise', '')} `{r['demonstration']}` ({r['penalty']:.4g}): {r['top_feedback']}" for r in flagged]
-    lines += ["", f"Total time {metrics['timings_s']['total']:.1f} s. Files: `{METRICS_FILE}`, "
-              f"`{EVALUATIONS_CSV}`, `{EVALUATIONS_JSON}`.", ""]
+    lines += ["", f"Files: `{METRICS_FILE}` (every number), `{EVALUATIONS_CSV}`, `{EVALUATIONS_JSON}`, the PNG figures.", ""]
     path.write_text("\n".join(lines))
     return path

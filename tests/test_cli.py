@@ -132,15 +132,19 @@ def test_run_writes_metrics_report_and_models(site, tmp_path, capsys):
     assert sorted(metrics["exercises"]) == ["reach", "wave"]
     for result in metrics["exercises"].values():
         assert result["auroc"] == 1.0
-        assert result["n_demonstrations"] == {"therapist": 3, "correct": 3, "erroneous": 3}
+        # experiment 2 grades the correct and erroneous sets; the therapist's demonstrations train
+        assert result["n_demonstrations"] == {"correct": 3, "erroneous": 3}
         assert result["mean_penalty"]["erroneous"] > 10 * result["mean_penalty"]["correct"]
         assert set(result["timings_s"]) == {"load", "train", "evaluate", "evaluate_per_demonstration"}
     assert metrics["mean_auroc"] == 1.0
     assert metrics["components"]["model"]["name"] == "toy_mean" and "learner" not in metrics["components"]
     report = (out_dir / "report.md").read_text()
-    assert "| reach | 1.000 | 3 | 3 |" in report and "stopped" in report
+    assert "| reach | toy_distance | 1.000 |" in report and "stopped" in report
+    assert "## Experiment 1: reproduction" in report and "## Experiment 2: evaluation" in report
+    assert metrics["reproduction"]["reach"]["models"]["toy_mean"]["rmse"] is not None
+    assert (out_dir / "penalties.png").is_file()
     assert (out_dir / "models" / "wave" / "model.json").is_file()
-    assert len((out_dir / "evaluations.csv").read_text().splitlines()) == 1 + 18
+    assert len((out_dir / "evaluations.csv").read_text().splitlines()) == 1 + 12
 
 
 def test_multirun_sweep_and_summarize(site, tmp_path, capsys):
@@ -205,18 +209,44 @@ def test_builtin_baselines_end_to_end(tmp_path, capsys):
     assert table[-1, 0] - table[0, 0] == pytest.approx(duration, abs=1e-3)
 
 
-def test_main_job_on_the_quick_preset_trains_the_psm(tmp_path, capsys):
-    # The PSM (the default model) on the quick preset; graded with DTW, the built-in evaluator
-    # available today (the default evaluator psm_penalty is not part of this release yet).
+def test_main_job_on_the_quick_preset_writes_every_table_and_figure(tmp_path, capsys):
+    # The main job end to end on the quick preset: both experiments, every model and evaluator.
     out_dir, run = run_dir(tmp_path, "run")
     assert main(["run", "experiment=quick", "evaluator=dtw", run]) == 0
+    out = capsys.readouterr().out
+    assert f"report: {out_dir / 'report.md'}" in out and "summary: means over exercises" in out
     metrics = json.loads((out_dir / "metrics.json").read_text())
     [(exercise, result)] = metrics["exercises"].items()
     assert exercise == "lateral_raise"
-    assert result["n_demonstrations"] == {"therapist": 3, "correct": 10, "erroneous": 18}
+    assert result["n_demonstrations"] == {"correct": 10, "erroneous": 18}
     assert 0.5 < result["auroc"] <= 1.0
     assert metrics["components"]["model"]["name"] == "psm"
     assert metrics["components"]["learner"] == {"name": "consistency"}
     assert len(metrics["components"]["objectives"]) == 5
+    reproduction = metrics["reproduction"]["lateral_raise"]
+    assert set(reproduction["models"]) == {"psm", "dmp", "gmm"}
+    for model, entry in reproduction["models"].items():
+        assert entry["n_failed"] == 0, (model, entry["failures"])
+        for key in ("rmse", "dtw", "duration"):
+            assert np.isfinite(entry[key]) and entry[key] > 0, (model, key)
+        assert entry["rmse"] < 0.2, model
+    limited = reproduction["constrained"]["velocity_limit"]["psm"]
+    assert limited["peak_phase_speed"] <= np.sqrt(2) + 1e-2
+    assert limited["duration"] > reproduction["models"]["psm"]["duration"]
+    fractions = reproduction["constrained"]["robot_limits"]["psm"]["peak_to_limit"]
+    assert set(fractions) == {"shoulder_abduction", "shoulder_flexion", "shoulder_int_rotation", "elbow_flexion"}
+    assert max(v for row in fractions.values() for v in row.values()) <= 1.01
+    evaluation = metrics["evaluation"]["lateral_raise"]
+    assert set(evaluation) == {"dtw", "gmm_likelihood"}
+    for name, entry in evaluation.items():
+        assert 0.5 < entry["auroc"] <= 1.0, name
+        assert np.isfinite(entry["spread_correct"])
+        for label in ("correct", "erroneous"):
+            assert all(np.isfinite(v) for v in entry["log_penalty"][label].values())
+    assert set(metrics["summary"]["rmse"]) == {"psm", "dmp", "gmm"}
+    for name in ("reproduction_lateral_raise.png", "penalties.png", "report.md", "evaluations.csv"):
+        assert (out_dir / name).stat().st_size > 1000, name
+    report = (out_dir / "report.md").read_text()
+    assert "![reproduction/lateral_raise](reproduction_lateral_raise.png)" in report
+    assert "| lateral_raise | velocity_limit | psm |" in report
     assert (out_dir / "models" / "lateral_raise" / "model.json").is_file()
-    assert f"report: {out_dir / 'report.md'}" in capsys.readouterr().out

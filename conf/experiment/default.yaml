@@ -1,8 +1,13 @@
 # @package _global_
-# The main job, `psmkit run`: for each exercise, train on the therapist's
-# demonstrations, grade the correct and erroneous ones, and report the AUROC
-# of correct vs erroneous. `exercises: null` grades every exercise the dataset
-# yields in one load (grouped by the demonstrations' metadata "exercise").
+# The main job, `psmkit run`: for each exercise,
+#  experiment 1 (reproduction): train the configured model and the baselines on
+#    the therapist's demonstrations, reproduce every held-out correct
+#    demonstration from its start to its goal (RMSE in normalised time, DTW),
+#    then again under the phase-velocity limit and the robot's limits;
+#  experiment 2 (evaluation): grade the correct and erroneous executions with
+#    the model's evaluator and the baseline evaluators (log penalties, AUROC).
+# `exercises: null` grades every exercise the dataset yields in one load
+# (grouped by the demonstrations' metadata "exercise").
 experiment:
   name: default
   exercises: [shoulder_press, lateral_raise, forward_raise, scaption]
@@ -10,3 +15,18 @@ experiment:
   negative_label: correct
   positive_label: erroneous
   save_models: true
+  figures: true
+  reproduction:
+    baselines: [dmp, gmm]
+    # correct demonstrations reproduced per exercise (null: all of them)
+    held_out: null
+    # how many of them are reproduced again under each limit
+    constrained_held_out: 3
+    velocity_limit:
+      name: phase_velocity_limit
+      v_max: 1.4142135623730951
+    robot_limits:
+      name: robot_limits
+      robot: ${robot}
+  evaluation:
+    baselines: [gmm_likelihood, dtw]

@@ -1,0 +1,162 @@
+"""Figures of the main job's report (matplotlib, written as PNG).
+
+Each function takes plain results and writes one figure; none needs a
+display (the Agg backend is selected here).
+"""
+
+from __future__ import annotations
+
+import textwrap
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from psmkit.demonstration import Demonstration  # noqa: E402
+from psmkit.interfaces import Evaluation, TrajectoryModel  # noqa: E402
+
+__all__ = ["reproduction_figure", "penalties_figure", "feedback_figure"]
+
+_STYLES = {
+    "expert": {"color": "black", "lw": 2.0, "label": "expert (held-out)"},
+    "psm": {"color": "tab:blue", "lw": 1.5, "label": "psm"},
+    "dmp": {"color": "tab:orange", "lw": 1.2, "label": "dmp"},
+    "gmm": {"color": "tab:green", "lw": 1.2, "ls": ":", "label": "gmm"},
+}
+
+
+def reproduction_figure(
+    exercise: str,
+    trajectories: Mapping[str, Any],
+    joint_names: Sequence[str],
+    path: Path,
+    primary: str = "psm",
+) -> Path:
+    """Joint trajectories against time: expert and every model, then the primary model under limits."""
+    n = len(joint_names)
+    fig, axes = plt.subplots(2, n, figsize=(3.2 * n, 5.6), sharex="row", squeeze=False)
+    expert: Demonstration = trajectories["expert"]
+    for j, joint in enumerate(joint_names):
+        for row in range(2):
+            ax = axes[row, j]
+            ax.plot(expert.t - expert.t[0], expert.q_smooth[:, j], **_STYLES["expert"])
+            ax.grid(alpha=0.3)
+            if row == 1:
+                ax.set_xlabel("time [s]")
+        axes[0, j].set_title(joint, fontsize=9)
+        for name, trajectory in trajectories.items():
+            if name == "expert" or "/" in name or trajectory is None:
+                continue
+            style = _STYLES.get(name, {"lw": 1.0, "label": name})
+            axes[0, j].plot(trajectory.t, trajectory.q[:, j], **style)
+        unconstrained = trajectories.get(primary)
+        if unconstrained is not None:
+            axes[1, j].plot(unconstrained.t, unconstrained.q[:, j], color="tab:blue", ls="--", lw=1.0, label=f"{primary}")
+        for label, color in (("velocity_limit", "tab:red"), ("robot_limits", "tab:purple")):
+            limited = trajectories.get(f"{primary}/{label}")
+            if limited is not None:
+                axes[1, j].plot(limited.t, limited.q[:, j], color=color, lw=1.5, label=f"{primary}, {label.replace('_', ' ')}")
+    axes[0, 0].set_ylabel("joint angle [rad]")
+    axes[1, 0].set_ylabel("under limits [rad]")
+    axes[0, -1].legend(fontsize=7, loc="best")
+    axes[1, -1].legend(fontsize=7, loc="best")
+    fig.suptitle(f"{exercise}: reproduction of a held-out correct demonstration")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def penalties_figure(
+    results: Mapping[str, Mapping[str, Any]],
+    path: Path,
+    negative_label: str = "correct",
+    positive_label: str = "erroneous",
+) -> Path:
+    """Log penalties of correct vs erroneous executions per exercise, one panel per evaluator.
+
+    ``results[exercise][evaluator]["penalties"][label]`` lists the penalties.
+    """
+    exercises = list(results)
+    evaluators = list(dict.fromkeys(e for r in results.values() for e in r))
+    fig, axes = plt.subplots(1, len(evaluators), figsize=(4.2 * len(evaluators), 4.0), squeeze=False)
+    rng = np.random.default_rng(0)
+    for k, evaluator in enumerate(evaluators):
+        ax = axes[0, k]
+        for i, exercise in enumerate(exercises):
+            entry = results[exercise].get(evaluator)
+            if entry is None:
+                continue
+            for offset, label, color in ((-0.15, negative_label, "tab:blue"), (0.15, positive_label, "tab:red")):
+                values = np.log(np.maximum(np.asarray(entry["penalties"].get(label, []), dtype=float), 1e-300))
+                if values.size == 0:
+                    continue
+                x = i + offset + rng.uniform(-0.05, 0.05, values.size)
+                ax.scatter(x, values, s=10, color=color, alpha=0.6, label=label if i == 0 else None)
+                ax.plot([i + offset] * 2, [values.min(), values.max()], color=color, lw=1)
+                ax.plot(i + offset, values.mean(), marker="_", color="black", ms=12)
+            score = entry.get("auroc")
+            if score is not None:
+                ax.annotate(f"AUROC {score:.2f}", (i, 1.0), xycoords=("data", "axes fraction"), ha="center", va="bottom", fontsize=7)
+        ax.set_xticks(range(len(exercises)), [e.replace("_", "\n") for e in exercises], fontsize=8)
+        ax.set_title(evaluator, pad=14)
+        ax.set_ylabel("log penalty")
+        ax.grid(alpha=0.3, axis="y")
+        if k == 0:
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def feedback_figure(
+    exercise: str,
+    demo: Demonstration,
+    evaluation: Evaluation,
+    model: TrajectoryModel,
+    path: Path,
+    characteristic: str = "direction",
+) -> Path | None:
+    """The characteristic of the optimal PSM and of a demonstration against the phase, and its
+    instantaneous penalty, with the feedback messages under it. None if the model has no plan."""
+    space = model.characteristic_space()
+    plan_for = getattr(model, "plan", None)
+    if space is None or plan_for is None:
+        return None
+    plan = plan_for(demo.q_smooth[0], demo.q_smooth[-1])
+    bound = plan.space
+    x = np.linspace(plan.x_start, plan.x_goal, 200)
+    fig = plt.figure(figsize=(10, 5.2))
+    grid = fig.add_gridspec(2, 2, height_ratios=[4, 1.3])
+    left = fig.add_subplot(grid[0, 0])
+    for dim, name in enumerate(bound.dimension_names):
+        A, b = bound.model_map(characteristic, dim, x)
+        line = left.plot(x, A @ plan.p + b, lw=1.5, label=f"optimal PSM, {name}")[0]
+        left.plot(x, bound.expert_values(demo, characteristic, dim, x), color=line.get_color(), ls="--", lw=1.2, label=f"demonstration, {name}")
+    left.set_xlabel("phase x [rad]")
+    left.set_ylabel(f"{characteristic} d q'_i / dx" if characteristic == "direction" else characteristic)
+    left.set_title(f"{exercise}: {demo.name} ({demo.metadata.get('error') or demo.label})", fontsize=9)
+    left.legend(fontsize=6, ncol=2)
+    left.grid(alpha=0.3)
+    right = fig.add_subplot(grid[0, 1])
+    curve = evaluation.curves.get(characteristic)
+    if curve is not None:
+        right.plot(curve.phase, curve.values, color="tab:red")
+        right.fill_between(curve.phase, 0, curve.values, color="tab:red", alpha=0.2)
+    right.set_xlabel("phase x [rad]")
+    right.set_ylabel(f"instantaneous penalty, {characteristic} bases")
+    right.grid(alpha=0.3)
+    text = fig.add_subplot(grid[1, :])
+    text.axis("off")
+    messages = evaluation.feedback[:4] or ["(no feedback: every characteristic within the therapist's spread)"]
+    text.text(0.0, 1.0, "\n".join(textwrap.shorten(m, 130) for m in messages), va="top", fontsize=8, family="monospace")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
