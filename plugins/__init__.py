@@ -32,7 +32,15 @@ MODULES: tuple[str, ...] = (
 
 @psmkit.hookimpl
 def psmkit_register(registry: psmkit.Registry) -> None:
-    """Register every built-in plugin module."""
+    """Register every built-in plugin module.
+
+    A module that fails to import or register is recorded in
+    ``registry.failures`` (with a warning) like a broken third-party plugin, so
+    one defect does not take every other built-in down with it.
+    """
     for module_name in MODULES:
-        module = importlib.import_module(f"{__name__}.{module_name}")
-        module.register(registry)
+        try:
+            module = importlib.import_module(f"{__name__}.{module_name}")
+            module.register(registry)
+        except Exception as error:  # noqa: BLE001 - reported, not swallowed
+            registry.record_failure(f"{__name__}.{module_name}", error)

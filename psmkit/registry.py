@@ -195,6 +195,19 @@ class Registry:
         except TypeError as error:
             raise TypeError(f"{kind} {name!r}: {error}") from error
 
+    def record_failure(self, plugin: str, error: BaseException) -> LoadFailure:
+        """Record (and warn about) a plugin that failed to import or register."""
+        _, distribution, version, _ = self._current
+        failure = LoadFailure(plugin, distribution, version, f"{type(error).__name__}: {error}")
+        self.failures.append(failure)
+        warnings.warn(
+            f"psmkit plugin {plugin!r} from {distribution or 'unknown distribution'} {version} "
+            f"failed to load and was skipped: {failure.error}",
+            PluginLoadWarning,
+            stacklevel=3,
+        )
+        return failure
+
     # -- plugin loading -------------------------------------------------------------
     def _register_plugin(self, plugin: Any, plugin_name: str, distribution: str, version: str, builtin: bool) -> None:
         impl = getattr(plugin, "psmkit_register", None)
@@ -256,14 +269,9 @@ def load_registry(
                 manager.register(plugin, name=entry_point.name)
                 registry._register_plugin(plugin, entry_point.name, distribution, version, builtin=False)
             except Exception as error:  # a broken plugin must not break unrelated runs
-                failure = LoadFailure(entry_point.name, distribution, version, f"{type(error).__name__}: {error}")
-                registry.failures.append(failure)
-                warnings.warn(
-                    f"psmkit plugin {entry_point.name!r} from {distribution or 'unknown distribution'} "
-                    f"{version} failed to load and was skipped: {failure.error}",
-                    PluginLoadWarning,
-                    stacklevel=2,
-                )
+                registry._current = (entry_point.name, distribution, version, False)
+                registry.record_failure(entry_point.name, error)
+                registry._current = ("<direct>", "", "", False)
     for index, plugin in enumerate(plugins):
         plugin_name = getattr(plugin, "__name__", f"plugin{index}")
         manager.register(plugin, name=plugin_name)

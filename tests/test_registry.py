@@ -254,3 +254,14 @@ def test_the_third_party_objective_trains_with_the_builtin_psm(site):
     assert sum(name.startswith("gentle_arrival") for name in names) == 1
     assert trained.weights.as_dict()[names[-1]] > 0
     assert trained.config["objectives"][-1] == {"name": "gentle_arrival", "desired": "zero"}
+
+
+def test_a_broken_builtin_module_is_reported_and_the_others_still_load(monkeypatch):
+    import psmkit_plugins
+
+    monkeypatch.setattr(psmkit_plugins, "MODULES", (*psmkit_plugins.MODULES, "no_such_builtin"))
+    with pytest.warns(psmkit.PluginLoadWarning, match="no_such_builtin"):
+        registry = psmkit.load_registry(autoload=False)
+    [failure] = registry.failures
+    assert failure.plugin == "psmkit_plugins.no_such_builtin" and "ModuleNotFoundError" in failure.error
+    assert "psm" in registry.names("model") and "synthetic" in registry.names("dataset")
