@@ -15,6 +15,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 from psmkit.api import (
     DEFAULTS,
+    DemonstrationSet,
     TrainedModel,
     evaluate,
     load_dataset,
@@ -54,6 +55,7 @@ except PackageNotFoundError:  # running from a source tree without installing
 __all__ = [
     "__version__",
     "DEFAULTS",
+    "DemonstrationSet",
     "TrainedModel",
     "evaluate",
     "load_dataset",

@@ -38,6 +38,7 @@ from psmkit.registry import Registry, load_registry
 
 __all__ = [
     "DEFAULTS",
+    "DemonstrationSet",
     "TrainedModel",
     "load_dataset",
     "train",
@@ -99,7 +100,20 @@ def training_set(demos: Sequence[Demonstration]) -> list[Demonstration]:
     return therapist if therapist else list(demos)
 
 
-def load_dataset(name: str = "synthetic", *, registry: Registry | None = None, **options: Any) -> list[Demonstration]:
+class DemonstrationSet(list):
+    """A list of demonstrations that remembers where it came from.
+
+    ``settings`` are the dataset's resolved options and preprocessing steps
+    (stored with every model trained on it); ``dropped`` lists what was not kept.
+    """
+
+    def __init__(self, demos: Sequence[Demonstration], settings: dict[str, Any], dropped: Sequence[Any] = ()) -> None:
+        super().__init__(demos)
+        self.settings = dict(settings)
+        self.dropped = list(dropped)
+
+
+def load_dataset(name: str = "synthetic", *, registry: Registry | None = None, **options: Any) -> DemonstrationSet:
     """Load a registered dataset; every dropped item is logged and warned about.
 
     Parameters
@@ -123,7 +137,7 @@ def load_dataset(name: str = "synthetic", *, registry: Registry | None = None, *
         )
     if not demos:
         raise DatasetError(f"dataset {name!r} with options {options} yielded no demonstrations")
-    return demos
+    return DemonstrationSet(demos, source.settings(), source.dropped)
 
 
 @dataclass
@@ -247,6 +261,8 @@ def train(
         raise ConfigError("model options can only be given with a model name")
     model_obj, model_cfg = _build(registry, "model", model)
     config: dict[str, Any] = {"model": model_cfg, "training_demonstrations": [d.name for d in training]}
+    if isinstance(demos, DemonstrationSet):
+        config["dataset"] = demos.settings
     log.info("fitting %s on %d demonstrations", model_obj.name, len(training))
     model_obj.fit(training)
     weights = None

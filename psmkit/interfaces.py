@@ -20,6 +20,7 @@ n : joints; P : model parameters; K : bases; N : demonstrations; m : rows.
 
 from __future__ import annotations
 
+import copy
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -425,4 +426,4 @@ class DatasetSource(_Named, ABC):
 
     def settings(self) -> dict[str, Any]:
         """The resolved preprocessing settings, stored with trained models."""
-        return {"name": self.name, **{k: v for k, v in self.options.items()}}
+        return {"name": self.name, **copy.deepcopy(self.options)}

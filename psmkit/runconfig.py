@@ -115,8 +115,8 @@ def train_from_config(
 ) -> TrainedModel:
     """:func:`psmkit.train` with the configured model, objectives, learner and evaluator.
 
-    The dataset settings are kept in the trained model's config, so a saved
-    model records what it was trained on.
+    The dataset's resolved settings (``DemonstrationSet.settings``) are kept
+    in the trained model's config, so a saved model records what it was trained on.
     """
     model = component(config, "model")
     if model is None:
@@ -130,7 +130,8 @@ def train_from_config(
         evaluator=component(config, "evaluator") if "evaluator" in config else None,
         registry=registry,
     )
-    if config.get("dataset") is not None:
+    if "dataset" not in trained.config and config.get("dataset") is not None:
+        # demonstrations that did not come from load_dataset: keep at least the configured options
         trained.config["dataset"] = dict(config["dataset"])
     return trained
 
