@@ -26,6 +26,15 @@ __all__ = [
     "InfeasibleError",
     "ConfigError",
     "PluginLoadWarning",
+    "RecordingFormatError",
+    "UnreadableFileError",
+    "ColumnCountError",
+    "NonNumericCellError",
+    "MissingColumnError",
+    "MissingMarkerError",
+    "UnusableEpisodeError",
+    "UnfillableGapError",
+    "CropError",
 ]
 
 
@@ -102,3 +111,39 @@ class ConfigError(PsmkitError, ValueError):
 
 class PluginLoadWarning(UserWarning):
     """Issued when a third-party plugin fails to load and is skipped."""
+
+
+class RecordingFormatError(DatasetError):
+    """A recording file cannot be read or does not have the expected layout."""
+
+
+class UnreadableFileError(RecordingFormatError):
+    """A file cannot be opened or decoded (missing, corrupt, not text, wrong archive)."""
+
+
+class ColumnCountError(RecordingFormatError):
+    """A row of a table has a different number of columns than expected."""
+
+
+class NonNumericCellError(RecordingFormatError):
+    """A table cell that should hold a number does not."""
+
+
+class MissingColumnError(RecordingFormatError):
+    """A column or array the loader needs (time, a declared signal) is not in the file."""
+
+
+class MissingMarkerError(MissingColumnError):
+    """A marker the inverse kinematics needs is not in the recording."""
+
+
+class UnusableEpisodeError(DatasetError):
+    """A recording was read but cannot become a demonstration."""
+
+
+class UnfillableGapError(UnusableEpisodeError):
+    """A marker is occluded for longer than gap filling allows."""
+
+
+class CropError(UnusableEpisodeError):
+    """No usable concentric phase: too short, too small a motion, or a single frame."""

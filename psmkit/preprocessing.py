@@ -38,7 +38,19 @@ import numpy as np
 from scipy.interpolate import CubicSpline, make_interp_spline
 from scipy.signal import find_peaks, savgol_filter
 
-from psmkit.errors import ConfigError, DatasetError
+from psmkit.errors import (  # noqa: F401 - re-exported for loaders and tests
+    ColumnCountError,
+    ConfigError,
+    CropError,
+    DatasetError,
+    MissingColumnError,
+    MissingMarkerError,
+    NonNumericCellError,
+    RecordingFormatError,
+    UnfillableGapError,
+    UnreadableFileError,
+    UnusableEpisodeError,
+)
 from psmkit.interfaces import DroppedItem
 from psmkit.kinematics import arm_kinematics, detect_side
 
@@ -77,40 +89,8 @@ __all__ = [
 # ------------------------------------------------------------------------------- errors
 
 
-class RecordingFormatError(DatasetError):
-    """A recording file cannot be read or does not have the expected layout."""
-
-
-class UnreadableFileError(RecordingFormatError):
-    """A file cannot be opened or decoded (missing, corrupt, not text, wrong archive)."""
-
-
-class ColumnCountError(RecordingFormatError):
-    """A row of a table has a different number of columns than expected."""
-
-
-class NonNumericCellError(RecordingFormatError):
-    """A table cell that should hold a number does not."""
-
-
-class MissingColumnError(RecordingFormatError):
-    """A column or array the loader needs (time, a declared signal) is not in the file."""
-
-
-class MissingMarkerError(MissingColumnError):
-    """A marker the inverse kinematics needs is not in the recording."""
-
-
-class UnusableEpisodeError(DatasetError):
-    """A recording was read but cannot become a demonstration."""
-
-
-class UnfillableGapError(UnusableEpisodeError):
-    """A marker is occluded for longer than gap filling allows."""
-
-
-class CropError(UnusableEpisodeError):
-    """No usable concentric phase: too short, too small a motion, or a single frame."""
+# The file-format error types live in psmkit.errors (exported at the top level);
+# they are imported here so `from psmkit.preprocessing import ...Error` keeps working.
 
 
 # ------------------------------------------------------------------------------- reading
