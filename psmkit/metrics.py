@@ -3,6 +3,10 @@
 Notation: T samples, n joints. Every reproduction is compared to a
 demonstration after resampling both to 100 points in normalised time
 (``(t - t_0) / (t_end - t_0)``), the comparison used for every model alike.
+Before that, both lose their settling tail (:func:`settled_end`): models end
+their motions differently (a PD that holds the goal, a DMP's extra settling
+time), and a tail of rest at the goal would otherwise squeeze the movement
+itself into a fraction of the normalised time.
 """
 
 from __future__ import annotations
@@ -12,10 +16,23 @@ from collections.abc import Sequence
 import numpy as np
 from dtaidistance import dtw_ndim
 
-__all__ = ["RESAMPLE_POINTS", "resample_normalised", "rmse_normalised", "dtw_distance", "auroc", "log_summary"]
+__all__ = ["RESAMPLE_POINTS", "SETTLED_FRACTION", "settled_end", "resample_normalised", "rmse_normalised", "dtw_distance", "auroc", "log_summary"]
 
 #: Points of the normalised-time comparison.
 RESAMPLE_POINTS = 100
+
+
+#: A trajectory has settled once it stays within this fraction of its range of motion of its final pose.
+SETTLED_FRACTION = 0.01
+
+
+def settled_end(q: np.ndarray, fraction: float = SETTLED_FRACTION) -> int:
+    """Samples up to where ``q`` (shape (T, n)) comes to stay within ``fraction`` of its
+    range of motion of its final pose: the index one past the last sample outside that band."""
+    q = np.asarray(q, dtype=float).reshape(len(q), -1)
+    tolerance = fraction * float(np.max(np.ptp(q, axis=0)))
+    outside = np.flatnonzero(np.max(np.abs(q - q[-1]), axis=1) > tolerance)
+    return int(outside[-1]) + 2 if outside.size else len(q)
 
 
 def resample_normalised(t: np.ndarray, q: np.ndarray, points: int = RESAMPLE_POINTS) -> np.ndarray:
@@ -28,12 +45,18 @@ def resample_normalised(t: np.ndarray, q: np.ndarray, points: int = RESAMPLE_POI
 
 
 def rmse_normalised(t_a: np.ndarray, q_a: np.ndarray, t_b: np.ndarray, q_b: np.ndarray) -> float:
-    """Root-mean-square joint difference [rad] of two trajectories in normalised time."""
-    return float(np.sqrt(np.mean((resample_normalised(t_a, q_a) - resample_normalised(t_b, q_b)) ** 2)))
+    """Root-mean-square joint difference [rad] of two trajectories in normalised time,
+    each without its settling tail."""
+    end_a, end_b = min(settled_end(q_a), len(t_a)), min(settled_end(q_b), len(t_b))
+    a = resample_normalised(t_a[:end_a], np.asarray(q_a)[:end_a])
+    b = resample_normalised(t_b[:end_b], np.asarray(q_b)[:end_b])
+    return float(np.sqrt(np.mean((a - b) ** 2)))
 
 
 def dtw_distance(q_a: np.ndarray, q_b: np.ndarray, points: int = RESAMPLE_POINTS) -> float:
-    """Multi-dimensional DTW distance [rad] of two joint paths, each resampled to ``points`` samples."""
+    """Multi-dimensional DTW distance [rad] of two joint paths, each without its settling
+    tail and resampled to ``points`` samples."""
+    q_a, q_b = np.asarray(q_a)[: settled_end(q_a)], np.asarray(q_b)[: settled_end(q_b)]
     a = resample_normalised(np.arange(len(q_a)), q_a, points)
     b = resample_normalised(np.arange(len(q_b)), q_b, points)
     return float(dtw_ndim.distance(np.ascontiguousarray(a), np.ascontiguousarray(b)))

@@ -42,3 +42,15 @@ def test_unknown_names_say_what_is_known(scaption):
         psmkit.train(scaption, model="no_such_model")
     with pytest.raises(psmkit.PluginNotFoundError, match="no dataset named 'nope'"):
         psmkit.load_dataset("nope")
+
+
+def test_settled_end_trims_only_the_rest_at_the_goal():
+    from psmkit.metrics import rmse_normalised, settled_end
+
+    t = np.linspace(0.0, 2.0, 201)
+    s = np.clip(t, 0.0, 1.0)
+    moving = np.column_stack([10 * s**3 - 15 * s**4 + 6 * s**5, 0.5 * s])  # arrives at t = 1 s, then rests
+    end = settled_end(moving)
+    assert 85 <= end <= 101  # within 1% of the range of the goal shortly before t = 1 s
+    # the same motion with and without a second of rest at the goal compares as equal
+    assert rmse_normalised(t, moving, t[:101], moving[:101]) < 2e-3
