@@ -6,7 +6,11 @@ nav:
   - Getting started: getting-started.md
   - Bring your own data: data.md
   - Concepts and maths: concepts.md
+  - The Phase Space Model: psm.md
+  - Grading executions: evaluation.md
+  - Robots and limits: robots.md
   - Command line and configs: cli.md
+  - Sweeps and clusters: sweeps.md
   - Writing a plugin: plugins.md
   - Python API: api.md
 markdown_extensions:
