@@ -20,6 +20,7 @@ MODULES: tuple[str, ...] = (
     "phase_velocity",
     "robot_limits",
     "learners",
+    "learners_ioc",
     "synthetic",
     "dataset_files",
     "dataset_uiprmd",

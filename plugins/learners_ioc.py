@@ -1,0 +1,364 @@
+"""Weight-learner plugins that solve an inverse-optimal-control problem.
+
+Notation: K bases, N training demonstrations, ``J^e`` (N, K) their expert
+values, ``J^m(p*_d(w), d)`` (K,) the basis values of the optimal PSM under
+weights w from demonstration d's own start over its own phase range, and
+``f(w) = (1/N) sum_d min_p { w^T J^m(p, d) - w^T J^e(d) }`` the reference
+statement's objective (concave in w; its gradient ``(1/N) sum_d (J^m(p*_d) -
+J^e(d))`` is exact by Danskin's theorem).
+
+``reference``
+    The published statement, faithfully: ``max f(w)`` over the box
+    ``0 <= w <= 1`` with L-BFGS-B. ``f`` is positively homogeneous
+    (``f(a w) = a f(w)``), so its maximum is at ``w = 0`` when every direction
+    has ``f < 0`` (the Table I desired values), or on the box boundary. It is
+    shipped for comparison; see docs/evaluation.md for what it returns.
+``cutting_plane``
+    The well-posed version: weights on the simplex (over bases scaled to the
+    expert's mean value, ``normalise``). Each inner solution ``p*_d`` is a
+    linear cut ``f_d(w) <= w^T (J^m(p*_d, d) - J^e(d))``; a small LP (HiGHS
+    through CVXPY) maximises the cut model; iterate until the gap between the
+    LP bound and the best ``f`` found is below ``tolerance``.
+``trajectory_matching``
+    Bilevel: weights ``w = s * exp(theta) / mean(exp(theta))`` (s the
+    expert-mean normalisation, so ``theta = 0`` is ``uniform``) chosen so that
+    the optimal PSM under w reproduces the training demonstrations:
+    minimise ``(1/N) sum_d sum_c ||f_c(p*_d(w)) - g_{c,d}||^2 / scale_c`` over
+    the characteristics ``c`` (lateral position and kinetic energy), with the
+    exact gradient through the KKT system of the inner QP (the lateral blocks
+    are equality-constrained, so their KKT is one linear system; active
+    timing inequalities are held as equalities).
+
+Every learner shows a progress bar on a terminal, logs one record per
+iteration (logger ``psmkit.learners``) and returns them in
+:attr:`psmkit.LearnedWeights.record`.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+
+from psmkit.errors import ConfigError, SolverError
+from psmkit.interfaces import LearnedWeights, WeightLearner, WeightLearningProblem
+
+__all__ = ["ReferenceLearner", "CuttingPlaneLearner", "TrajectoryMatchingLearner", "register"]
+
+log = logging.getLogger("psmkit.learners")
+
+
+@contextmanager
+def progress(description: str, total: int | None) -> Iterator[Any]:
+    """A rich progress bar on a terminal (nothing otherwise); yields ``advance(**fields)``."""
+    if not sys.stderr.isatty():
+        yield lambda **fields: None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("{task.fields[status]}"), TimeElapsedColumn(), transient=True,
+    ) as bar:
+        task = bar.add_task(description, total=total, status="")
+
+        def advance(**fields: Any) -> None:
+            status = " ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in fields.items())
+            bar.update(task, advance=1, status=status)
+
+        yield advance
+
+
+def _inner(problem: WeightLearningProblem, weights: np.ndarray) -> np.ndarray:
+    """``J^m(p*_d(w), d)`` for every demonstration, shape (N, K)."""
+    return np.array([problem.solve_inner(weights, d) for d in range(problem.n_demonstrations)])
+
+
+def _scale(problem: WeightLearningProblem) -> np.ndarray:
+    """Per-basis scale ``s_b = 1 / mean_d J^e_b(d)`` (shape (K,)): every scaled basis has
+    expert mean 1, so for weights on the simplex ``sum_b w_b s_b J^e_b`` averages 1."""
+    mean = np.asarray(problem.expert_values, dtype=float).mean(axis=0)
+    floor = 1e-6 * max(float(np.max(mean)), 1e-12)
+    return 1.0 / np.maximum(mean, floor)
+
+
+class ReferenceLearner(WeightLearner):
+    """The published IOC statement: ``max_w f(w)`` on ``0 <= w <= 1`` by L-BFGS-B.
+
+    Parameters
+    ----------
+    initial : float
+        Starting weight of every basis (default 1, the box corner).
+    max_iterations : int
+        L-BFGS-B iteration limit.
+    tolerance : float
+        L-BFGS-B's ``pgtol`` and ``ftol``.
+    """
+
+    name = "reference"
+
+    def __init__(self, initial: float = 1.0, max_iterations: int = 200, tolerance: float = 1e-9) -> None:
+        if not 0.0 <= initial <= 1.0:
+            raise ConfigError(f"reference: initial must lie in [0, 1], got {initial}")
+        self.initial = float(initial)
+        self.max_iterations = int(max_iterations)
+        self.tolerance = float(tolerance)
+
+    def learn(self, problem: WeightLearningProblem) -> LearnedWeights:
+        expert = np.asarray(problem.expert_values, dtype=float).mean(axis=0)
+        K = expert.size
+        record: list[dict[str, Any]] = []
+        evaluations = {"count": 0}
+        last: dict[str, Any] = {}
+
+        def negative(weights: np.ndarray) -> tuple[float, np.ndarray]:
+            inner = _inner(problem, np.maximum(weights, 0.0)).mean(axis=0)
+            evaluations["count"] += 1
+            value = float(weights @ (inner - expert))
+            last.update(value=value, gradient=inner - expert)
+            return -value, -(inner - expert)
+
+        began = time.perf_counter()
+        with progress("reference IOC (L-BFGS-B)", self.max_iterations) as advance:
+
+            def callback(weights: np.ndarray) -> None:
+                entry = {
+                    "iteration": len(record) + 1,
+                    "objective": float(last.get("value", np.nan)),
+                    "weight_sum": float(weights.sum()),
+                    "zero_weights": int(np.sum(weights <= 1e-12)),
+                    "inner_solves": evaluations["count"] * problem.n_demonstrations,
+                    "seconds": time.perf_counter() - began,
+                }
+                record.append(entry)
+                log.info("reference iteration %d: f(w) %.6g, %d of %d weights at 0",
+                         entry["iteration"], entry["objective"], entry["zero_weights"], K)
+                advance(f=entry["objective"], zeros=entry["zero_weights"])
+
+            result = scipy.optimize.minimize(
+                negative, np.full(K, self.initial), jac=True, method="L-BFGS-B",
+                bounds=[(0.0, 1.0)] * K, callback=callback,
+                options={"maxiter": self.max_iterations, "gtol": self.tolerance, "ftol": self.tolerance},
+            )
+        weights = np.clip(result.x, 0.0, 1.0)
+        record.append({
+            "iteration": len(record) + 1, "final": True, "objective": float(-result.fun),
+            "zero_weights": int(np.sum(weights <= 1e-12)), "message": str(result.message),
+            "inner_solves": evaluations["count"] * problem.n_demonstrations,
+            "seconds": time.perf_counter() - began,
+        })
+        return LearnedWeights(weights, tuple(problem.basis_names), self.name, record, bool(result.success))
+
+
+class CuttingPlaneLearner(WeightLearner):
+    """Sum-to-one weights maximising ``f``, solved exactly by a cutting-plane LP.
+
+    Parameters
+    ----------
+    tolerance : float
+        Stop when the gap between the LP's upper bound and the best ``f``
+        found is below ``tolerance``, in units of the expert's own cost
+        (with ``normalise``, ``sum_b w_b s_b J^e_b`` averages 1 on the simplex).
+    max_iterations : int
+        Iteration limit (each iteration is one inner solve per demonstration and one LP).
+    normalise : bool
+        Scale bases to the expert's mean value before putting the weights on
+        the simplex (default; the raw bases differ by orders of magnitude).
+    smoothing : float in [0, 1)
+        In-out stabilisation: the next query is ``smoothing * best + (1 -
+        smoothing) * LP point`` (0: plain Kelley). Fewer iterations; the bound
+        stays exact.
+    """
+
+    name = "cutting_plane"
+
+    def __init__(
+        self, tolerance: float = 1e-3, max_iterations: int = 300, normalise: bool = True, smoothing: float = 0.5
+    ) -> None:
+        if tolerance <= 0:
+            raise ConfigError(f"cutting_plane: tolerance must be positive, got {tolerance}")
+        if not 0.0 <= smoothing < 1.0:
+            raise ConfigError(f"cutting_plane: smoothing must lie in [0, 1), got {smoothing}")
+        self.tolerance = float(tolerance)
+        self.max_iterations = int(max_iterations)
+        self.normalise = bool(normalise)
+        self.smoothing = float(smoothing)
+
+    def learn(self, problem: WeightLearningProblem) -> LearnedWeights:
+        import cvxpy as cp
+
+        expert = np.asarray(problem.expert_values, dtype=float)
+        N, K = expert.shape
+        scale = _scale(problem) if self.normalise else np.ones(K)
+        simplex = cp.Variable(K, nonneg=True)
+        bounds = cp.Variable(N)
+        cuts: list[list[np.ndarray]] = [[] for _ in range(N)]
+        query = np.full(K, 1.0 / K)
+        best_value, best = -np.inf, query
+        lp_point: np.ndarray | None = None
+        upper = np.inf
+        record: list[dict[str, Any]] = []
+        began = time.perf_counter()
+        converged = False
+        with progress("cutting-plane IOC", self.max_iterations) as advance:
+            for iteration in range(1, self.max_iterations + 1):
+                inner = _inner(problem, scale * query)
+                slopes = scale * (inner - expert)  # (N, K): f_d(w) <= slopes[d] @ simplex, exact at the query
+                value = float(np.mean(slopes @ query))
+                improved = value > best_value
+                if improved:
+                    best_value, best = value, query
+                for d in range(N):
+                    cuts[d].append(slopes[d])
+                # Did the new cuts move the LP's bound at its last point? If not, the
+                # smoothed query mis-priced: query the LP point itself next.
+                cut_lp = lp_point is None or float(np.mean(slopes @ lp_point)) < upper - 1e-12
+                constraints = [cp.sum(simplex) == 1]
+                constraints += [bounds[d] <= np.array(cuts[d]) @ simplex for d in range(N)]
+                lp = cp.Problem(cp.Maximize(cp.sum(bounds) / N), constraints)
+                try:
+                    lp.solve(solver="HIGHS")
+                except cp.error.SolverError as error:
+                    raise SolverError(f"cutting_plane: HiGHS failed on the cut LP at iteration {iteration}: {error}") from error
+                if lp.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+                    raise SolverError(f"cutting_plane: the cut LP returned status {lp.status!r} at iteration {iteration}")
+                upper = float(lp.value)
+                gap = max(upper - best_value, 0.0)
+                entry = {
+                    "iteration": iteration, "objective": value, "lower": best_value, "upper": upper, "gap": gap,
+                    "inner_solves": iteration * N, "active_bases": int(np.sum(best > 1e-9)),
+                    "seconds": time.perf_counter() - began,
+                }
+                record.append(entry)
+                log.info("cutting_plane iteration %d: f %.6g, best %.6g, bound %.6g, gap %.3g",
+                         iteration, value, best_value, upper, gap)
+                advance(gap=gap)
+                if gap <= self.tolerance:
+                    converged = True
+                    break
+                lp_point = np.maximum(np.asarray(simplex.value, dtype=float), 0.0)
+                lp_point = lp_point / lp_point.sum()
+                alpha = self.smoothing if cut_lp else 0.0
+                query = alpha * best + (1.0 - alpha) * lp_point
+        weights = scale * best
+        weights = weights * (K / weights.sum())
+        return LearnedWeights(weights, tuple(problem.basis_names), self.name, record, converged)
+
+
+class TrajectoryMatchingLearner(WeightLearner):
+    """Weights under which the optimal PSM reproduces the training demonstrations.
+
+    Parameters
+    ----------
+    characteristics : list of str
+        What "reproduces" compares (default lateral position and kinetic energy).
+    max_iterations : int
+        L-BFGS-B iteration limit on ``theta``.
+    bound : float
+        ``|theta_b| <= bound``: weights stay within ``exp(+-bound)`` of uniform
+        (zero weights would make the inner Hessian singular).
+    tolerance : float
+        L-BFGS-B's ``ftol`` and ``gtol``.
+    """
+
+    name = "trajectory_matching"
+
+    def __init__(
+        self,
+        characteristics: tuple[str, ...] | list[str] = ("position", "kinetic_energy"),
+        max_iterations: int = 30,
+        bound: float = 4.0,
+        tolerance: float = 1e-6,
+    ) -> None:
+        if bound <= 0:
+            raise ConfigError(f"trajectory_matching: bound must be positive, got {bound}")
+        self.characteristics = tuple(characteristics)
+        self.max_iterations = int(max_iterations)
+        self.bound = float(bound)
+        self.tolerance = float(tolerance)
+
+    def learn(self, problem: WeightLearningProblem) -> LearnedWeights:
+        for method in ("solve_params", "weight_gradient", "matching_terms"):
+            if not hasattr(problem, method):
+                raise ConfigError(
+                    f"trajectory_matching needs a problem with {method}() (the psm's, on the fast QP path)"
+                )
+        N = problem.n_demonstrations
+        K = len(problem.basis_names)
+        scale = _scale(problem)
+        terms = [problem.matching_terms(d, self.characteristics) for d in range(N)]
+        # Each characteristic is scaled by how far the training demonstrations lie from their mean.
+        norms = {}
+        for index, characteristic in enumerate(self.characteristics):
+            spread = []
+            for d in range(N):
+                others = [terms[o][index][2] for o in range(N) if o != d and terms[o][index][2].shape == terms[d][index][2].shape]
+                target = terms[d][index][2]
+                spread.append(float(np.sum((target - np.mean(others, axis=0)) ** 2)) if others else float(np.sum(target**2)))
+            norms[characteristic] = max(float(np.mean(spread)), 1e-12)
+
+        def weights_of(theta: np.ndarray) -> np.ndarray:
+            exp = np.exp(theta - theta.max())
+            return scale * exp / exp.mean()
+
+        def loss(theta: np.ndarray) -> tuple[float, np.ndarray]:
+            weights = weights_of(theta)
+            total, gradient = 0.0, np.zeros(K)
+            for d in range(N):
+                p = problem.solve_params(weights, d)
+                dp = np.zeros_like(p)
+                for characteristic, L, r in terms[d]:
+                    residual = L @ p - r
+                    total += float(residual @ residual) / norms[characteristic] / N
+                    dp += 2.0 * (L.T @ residual) / norms[characteristic] / N
+                gradient += problem.weight_gradient(weights, d, p, dp)
+            # Chain rule through w = s exp(theta) / mean(exp(theta)).
+            g_theta = weights * gradient - (weights / weights.sum()) * float(weights @ gradient)
+            return total, g_theta
+
+        record: list[dict[str, Any]] = []
+        began = time.perf_counter()
+        state: dict[str, float] = {}
+        first, _ = loss(np.zeros(K))
+        record.append({"iteration": 0, "loss": first, "inner_solves": N, "seconds": time.perf_counter() - began})
+        log.info("trajectory_matching start: loss %.6g (uniform weights)", first)
+        with progress("trajectory-matching IOC", self.max_iterations) as advance:
+
+            def tracked(theta: np.ndarray) -> tuple[float, np.ndarray]:
+                value, gradient = loss(theta)
+                state["evaluations"] = state.get("evaluations", 0) + 1
+                state["loss"] = value
+                return value, gradient
+
+            def callback(theta: np.ndarray) -> None:
+                entry = {
+                    "iteration": len(record), "loss": state["loss"],
+                    "inner_solves": (state["evaluations"] + 1) * N, "seconds": time.perf_counter() - began,
+                }
+                record.append(entry)
+                log.info("trajectory_matching iteration %d: loss %.6g", entry["iteration"], entry["loss"])
+                advance(loss=entry["loss"])
+
+            result = scipy.optimize.minimize(
+                tracked, np.zeros(K), jac=True, method="L-BFGS-B",
+                bounds=[(-self.bound, self.bound)] * K, callback=callback,
+                options={"maxiter": self.max_iterations, "ftol": self.tolerance, "gtol": self.tolerance},
+            )
+        weights = weights_of(result.x)
+        weights = weights * (K / weights.sum())
+        final, _ = loss(result.x)
+        record.append({"iteration": len(record), "final": True, "loss": final, "message": str(result.message),
+                       "seconds": time.perf_counter() - began})
+        return LearnedWeights(weights, tuple(problem.basis_names), self.name, record, bool(result.success))
+
+
+def register(registry: Any) -> None:
+    """Register the IOC learners."""
+    for learner in (ReferenceLearner, CuttingPlaneLearner, TrajectoryMatchingLearner):
+        registry.add_learner(learner)
