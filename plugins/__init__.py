@@ -21,6 +21,8 @@ MODULES: tuple[str, ...] = (
     "robot_limits",
     "learners",
     "learners_ioc",
+    "extra_objectives",
+    "psm_penalty",
     "synthetic",
     "dataset_files",
     "dataset_uiprmd",

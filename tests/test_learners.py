@@ -1,0 +1,138 @@
+"""Weight learners: what each returns on the built-in lateral raise, with numbers."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import psmkit
+from psmkit.errors import ConfigError
+from psmkit_plugins.learners import ConsistencyLearner
+
+CONF = Path(psmkit.__file__).resolve().parent.parent / "conf"
+
+
+def _problem(preset: str):
+    registry = psmkit.load_registry()
+    demos = psmkit.training_set(psmkit.load_dataset("synthetic", exercise="lateral_raise"))
+    trained = psmkit.train(demos, learner=None, evaluator=None, registry=registry)
+    specs = yaml.safe_load((CONF / "objectives" / f"{preset}.yaml").read_text())
+    objectives = [registry.create("objective", s["name"], **{k: v for k, v in s.items() if k != "name"}) for s in specs]
+    return trained.model, trained.model.use_objectives(objectives, demos)
+
+
+@pytest.fixture(scope="module")
+def table1():
+    return _problem("table1")
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return _problem("paper")
+
+
+def _objective(problem, weights):
+    """The reference statement's f(w) = (1/N) sum_d min_p w^T J^m - w^T J^e."""
+    inner = np.mean([problem.solve_inner(weights, d) for d in range(problem.n_demonstrations)], axis=0)
+    return float(weights @ (inner - problem.expert_values.mean(axis=0)))
+
+
+def test_reference_learner_is_pinned_degenerate_and_its_ratio_undefined_at_the_limit(paper):
+    """The published statement with the published (paper) desired values.
+
+    f is positively homogeneous and never positive here (the PSM can do as well
+    as each demonstration for any weights), so its supremum 0 is attained at
+    w = 0. L-BFGS-B from w = 1 stops on the way, at f = -5.8e-4 with 32 of 55
+    weights exactly 0. The ratio w^T J^e / w^T J^m is defined for those weights
+    but is 0/0 at the limit w = 0, which psm_penalty refuses.
+    """
+    model, problem = paper
+    learned = psmkit.load_registry().create("learner", "reference").learn(problem)
+    f = _objective(problem, learned.weights)
+    assert -1e-3 < f <= 1e-9
+    assert learned.record[-1]["objective"] == pytest.approx(f, abs=1e-9)
+    assert _objective(problem, np.ones(len(problem.basis_names))) < 100 * f  # the start, w = 1, is far below
+    assert int(np.sum(learned.weights <= 1e-12)) == 32
+    assert np.all((learned.weights >= 0) & (learned.weights <= 1))
+    for scale in (0.5, 2.0):  # homogeneity: f(a w) = a f(w)
+        assert _objective(problem, scale * learned.weights) == pytest.approx(scale * f, rel=1e-5, abs=1e-10)
+    model.set_weights(learned)
+    demos = problem.demos
+    ratio = psmkit.load_registry().create("evaluator", "psm_penalty", mode="ratio", domain="own", aggregation="sum")
+    penalty = ratio.fit(demos, model).score(demos[0]).penalty
+    assert np.isfinite(penalty) and penalty > 0
+    model.set_weights(psmkit.LearnedWeights(np.zeros(len(problem.basis_names)), problem.basis_names, "zero"))
+    with pytest.raises(ConfigError, match="0/0"):
+        psmkit.load_registry().create("evaluator", "psm_penalty", mode="ratio", domain="own", aggregation="sum").fit(demos, model)
+
+
+def test_cutting_plane_gap_decreases_to_tolerance(table1):
+    _, problem = table1
+    learned = psmkit.load_registry().create("learner", "cutting_plane", tolerance=1e-3).learn(problem)
+    gaps = np.array([r["gap"] for r in learned.record])
+    assert learned.converged and gaps[-1] <= 1e-3
+    assert gaps[0] > 1.0  # from uniform weights the bound is loose
+    assert np.all(np.diff([r["upper"] for r in learned.record]) <= 1e-9)  # the LP bound only falls
+    assert np.all(np.diff([r["lower"] for r in learned.record]) >= 0)  # the best f only rises
+    assert len(learned.record) <= 30
+    assert learned.weights.sum() == pytest.approx(len(problem.basis_names))
+    # Its optimum: the best normalised f, below 0 (no weights make the demonstrations optimal).
+    assert -0.05 < learned.record[-1]["lower"] < 0
+
+
+def test_trajectory_matching_reduces_its_loss(table1):
+    _, problem = table1
+    learned = psmkit.load_registry().create("learner", "trajectory_matching", max_iterations=15).learn(problem)
+    first, last = learned.record[0]["loss"], learned.record[-1]["loss"]
+    assert last < 0.85 * first  # measured: 0.82 -> 0.62 in 15 iterations
+    assert np.all(learned.weights > 0)
+    assert learned.weights.sum() == pytest.approx(len(problem.basis_names))
+
+
+def test_uniform_is_the_inverse_expert_mean(table1):
+    _, problem = table1
+    learned = psmkit.load_registry().create("learner", "uniform").learn(problem)
+    expected = 1.0 / problem.expert_values.mean(axis=0)
+    np.testing.assert_allclose(learned.weights, expected * len(expected) / expected.sum())
+
+
+def test_consistency_is_the_shrunk_leave_one_out_spread():
+    """DESIGN.md section 5: spread = mean leave-one-out value, shrunk halfway to its group's mean."""
+
+    class Fake:
+        basis_names = ("a[0]", "a[1]", "b[0]")
+        groups = ("a", "a", "b")
+        expert_values = np.ones((3, 3))
+        model_side = np.ones(3, dtype=bool)
+        n_demonstrations = 3
+
+        def leave_one_out_values(self):
+            return np.array([[1.0, 3.0, 2.0], [1.0, 3.0, 2.0], [1.0, 3.0, 2.0]])
+
+    learned = ConsistencyLearner().learn(Fake())
+    spread = np.array([0.5 * 1 + 0.5 * 2, 0.5 * 3 + 0.5 * 2, 2.0])
+    expected = (1 / spread) * 3 / np.sum(1 / spread)
+    np.testing.assert_allclose(learned.weights, expected)
+
+
+def test_learners_log_one_record_per_iteration(table1, caplog):
+    _, problem = table1
+    with caplog.at_level(logging.INFO, logger="psmkit.learners"):
+        learned = psmkit.load_registry().create("learner", "cutting_plane", tolerance=1e-2).learn(problem)
+    lines = [r for r in caplog.records if "cutting_plane iteration" in r.getMessage()]
+    assert len(lines) == len(learned.record) >= 2
+    assert all("gap" in r for r in learned.record)
+
+
+def test_learner_options_are_validated():
+    registry = psmkit.load_registry()
+    with pytest.raises(ConfigError, match="initial"):
+        registry.create("learner", "reference", initial=2.0)
+    with pytest.raises(ConfigError, match="tolerance"):
+        registry.create("learner", "cutting_plane", tolerance=0.0)
+    with pytest.raises(ConfigError, match="bound"):
+        registry.create("learner", "trajectory_matching", bound=0.0)
