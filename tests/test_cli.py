@@ -212,7 +212,7 @@ def test_builtin_baselines_end_to_end(tmp_path, capsys):
 def test_main_job_on_the_quick_preset_writes_every_table_and_figure(tmp_path, capsys):
     # The main job end to end on the quick preset: both experiments, every model and evaluator.
     out_dir, run = run_dir(tmp_path, "run")
-    assert main(["run", "experiment=quick", "evaluator=dtw", run]) == 0
+    assert main(["run", "experiment=quick", run]) == 0
     out = capsys.readouterr().out
     assert f"report: {out_dir / 'report.md'}" in out and "summary: means over exercises" in out
     metrics = json.loads((out_dir / "metrics.json").read_text())
@@ -237,14 +237,16 @@ def test_main_job_on_the_quick_preset_writes_every_table_and_figure(tmp_path, ca
     assert set(fractions) == {"shoulder_abduction", "shoulder_flexion", "shoulder_int_rotation", "elbow_flexion"}
     assert max(v for row in fractions.values() for v in row.values()) <= 1.01
     evaluation = metrics["evaluation"]["lateral_raise"]
-    assert set(evaluation) == {"dtw", "gmm_likelihood"}
+    assert set(evaluation) == {"psm_penalty", "dtw", "gmm_likelihood"}
+    assert evaluation["psm_penalty"]["auroc"] >= 0.95
     for name, entry in evaluation.items():
         assert 0.5 < entry["auroc"] <= 1.0, name
         assert np.isfinite(entry["spread_correct"])
         for label in ("correct", "erroneous"):
             assert all(np.isfinite(v) for v in entry["log_penalty"][label].values())
     assert set(metrics["summary"]["rmse"]) == {"psm", "dmp", "gmm"}
-    for name in ("reproduction_lateral_raise.png", "penalties.png", "report.md", "evaluations.csv"):
+    assert metrics["components"]["evaluator"]["name"] == "psm_penalty"
+    for name in ("reproduction_lateral_raise.png", "feedback_lateral_raise.png", "penalties.png", "report.md", "evaluations.csv"):
         assert (out_dir / name).stat().st_size > 1000, name
     report = (out_dir / "report.md").read_text()
     assert "![reproduction/lateral_raise](reproduction_lateral_raise.png)" in report
