@@ -36,3 +36,8 @@ hydra:
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  # the terminal shows progress and results; the INFO log goes to the run directory's log file
+  job_logging:
+    handlers:
+      console:
+        level: WARNING

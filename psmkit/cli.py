@@ -248,9 +248,12 @@ def _run(
                     for key in ("rmse", "dtw", "duration", "auroc", "spread_correct")
                 ),
             )
-        for name, value in summary.get("limited_duration", {}).items():
-            overview.add_row(name, "", "", f"{value:.4g}", "", "")
         console.print(overview)
+        limited = summary.get("limited_duration", {})
+        if limited:
+            console.print(
+                "mean duration [s] under limits: " + ", ".join(f"{name} {value:.3g}" for name, value in limited.items())
+            )
     console.print(f"report: {_shown(output_dir / REPORT_FILE)}  metrics: {_shown(output_dir / METRICS_FILE)}")
 
 
