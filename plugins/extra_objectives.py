@@ -67,14 +67,27 @@ log = logging.getLogger("psmkit.objectives")
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(8)
 
 
-def _profile(space: psmkit.CharacteristicSpace, demo: psmkit.Demonstration) -> Any:
+_PROFILES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def phase_profile(space: psmkit.CharacteristicSpace, demo: psmkit.Demonstration) -> Any:
+    """The demonstration's samples in phase coordinates (``space.transform.profile``), cached per
+    demonstration and transform."""
     transform = getattr(space, "transform", None)
     if transform is None or not hasattr(transform, "profile"):
         raise ConfigError(
             f"this family needs a characteristic space with a phase transform (space.transform.profile, "
             f"as the psm's has); {type(space).__name__} has none"
         )
-    return transform.profile(demo, strict=False)
+    cached = _PROFILES.get(demo)
+    if cached is not None and cached[0] is transform:
+        return cached[1]
+    profile = transform.profile(demo, strict=False)
+    _PROFILES[demo] = (transform, profile)
+    return profile
+
+
+_profile = phase_profile
 
 
 class EvaluationObjective(psmkit.BasisObjective):

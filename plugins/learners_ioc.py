@@ -223,7 +223,7 @@ class CuttingPlaneLearner(WeightLearner):
                 constraints += [bounds[d] <= np.array(cuts[d]) @ simplex for d in range(N)]
                 lp = cp.Problem(cp.Maximize(cp.sum(bounds) / N), constraints)
                 try:
-                    lp.solve(solver="HIGHS")
+                    lp.solve(solver="HIGHS", output_flag=False)
                 except cp.error.SolverError as error:
                     raise SolverError(f"cutting_plane: HiGHS failed on the cut LP at iteration {iteration}: {error}") from error
                 if lp.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):

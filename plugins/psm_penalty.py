@@ -87,6 +87,7 @@ import numpy as np
 import psmkit
 from psmkit.errors import ConfigError, PhaseMonotonicityError, TooFewSamplesError
 from psmkit.feedback import Finding, feedback, flagged_interval, learn_thresholds
+from psmkit_plugins.extra_objectives import phase_profile
 
 __all__ = ["PSMPenalty", "DEFAULT_GROUPS", "DEFAULT_FAMILIES", "register"]
 
@@ -598,7 +599,7 @@ class PSMPenalty(psmkit.Evaluator):
         if demo in self._static:
             time = np.full(x.shape, float(demo.t[0]))
         else:
-            profile = self.space.transform.profile(demo, strict=False)
+            profile = phase_profile(self.space, demo)
             phase, keep = np.unique(profile.x, return_index=True)
             time = np.interp(x, phase, profile.t[keep])
         return {

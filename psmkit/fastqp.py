@@ -306,7 +306,7 @@ class FastQP:
         """
         active, side = list(active), list(side)
         n, n_eq = H.shape[0], block.A_eq.shape[0]
-        for _step in range(self.active_set_steps):
+        for _step in range(self.active_set_steps if block.active is not None else max(self.active_set_steps, 2 * n + 4)):
             rows_active = np.asarray(active, dtype=int)
             signs = np.asarray(side, dtype=float)
             bound = np.where(signs > 0, block.upper[rows_active], block.lower[rows_active])
@@ -338,8 +338,12 @@ class FastQP:
         return None
 
     def _solve_inequality_block(self, index: int, block: QPBlock, H: np.ndarray, g: np.ndarray) -> np.ndarray:
-        if self.active_set_steps and block.active is not None:
-            found = self._active_set_search(block, H, g, block.active, block.side)
+        if self.active_set_steps:
+            # From the previous optimal active set, or on a first solve from none: small
+            # blocks with few active rows are solved exactly in a few KKT steps, also
+            # where weights near zero leave ProxQP thousands of iterations.
+            guess = (block.active, block.side) if block.active is not None else (np.zeros(0, int), np.zeros(0))
+            found = self._active_set_search(block, H, g, *guess)
             if found is not None:
                 block.active, block.side = found[1], found[2]
                 self.active_set_hits += 1
