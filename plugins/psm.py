@@ -34,8 +34,6 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
-from psmkit_plugins.psm_learning import PSMWeightProblem
-from psmkit_plugins.psm_space import PSMSpace
 
 from psmkit.convex import SOLVERS, WeightedQP
 from psmkit.demonstration import Demonstration, Trajectory, check_demonstration_set
@@ -50,6 +48,8 @@ from psmkit.interfaces import (
 )
 from psmkit.objectives import segment_quadrature
 from psmkit.phase import PhaseTransform
+from psmkit_plugins.psm_learning import PSMWeightProblem
+from psmkit_plugins.psm_space import PSMSpace
 
 __all__ = ["PhaseSpaceModel", "PSMPlan", "PSMController", "register"]
 

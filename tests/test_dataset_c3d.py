@@ -10,11 +10,11 @@ import ezc3d
 import numpy as np
 import pytest
 import yaml
-from psmkit_plugins.dataset_c3d import C3dDataset, read_c3d_markers
 
 from psmkit.errors import ConfigError, DatasetError
 from psmkit.kinematics import MARKER_ROLES, markers_from_angles
 from psmkit.preprocessing import MissingMarkerError, UnreadableFileError
+from psmkit_plugins.dataset_c3d import C3dDataset, read_c3d_markers
 
 RATE = 100.0
 ONSET, RISE = 40, 100

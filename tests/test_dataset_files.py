@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from psmkit_plugins.dataset_files import FilesDataset, read_demonstration_file
 
 import psmkit
 from psmkit.errors import ConfigError, DatasetError, LooksLikeDegreesError, NonIncreasingTimeError
@@ -20,6 +19,7 @@ from psmkit.preprocessing import (
     RecordingFormatError,
     UnreadableFileError,
 )
+from psmkit_plugins.dataset_files import FilesDataset, read_demonstration_file
 
 JOINTS = ("shoulder_abduction", "shoulder_flexion", "shoulder_int_rotation", "elbow_flexion")
 

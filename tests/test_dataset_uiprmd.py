@@ -15,13 +15,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from psmkit_plugins.dataset_uiprmd import (
-    CORRECT_FOLDER,
-    INCORRECT_FOLDER,
-    MARKERS,
-    UiprmdDataset,
-    read_positions,
-)
 from scipy.spatial.transform import Rotation
 
 import psmkit
@@ -32,6 +25,13 @@ from psmkit.preprocessing import (
     NonNumericCellError,
     UnfillableGapError,
     UnreadableFileError,
+)
+from psmkit_plugins.dataset_uiprmd import (
+    CORRECT_FOLDER,
+    INCORRECT_FOLDER,
+    MARKERS,
+    UiprmdDataset,
+    read_positions,
 )
 
 RATE = 100.0
