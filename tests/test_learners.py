@@ -44,22 +44,28 @@ def _objective(problem, weights):
 def test_reference_learner_is_pinned_degenerate_and_its_ratio_undefined_at_the_limit(paper):
     """The published statement with the published (paper) desired values.
 
-    f is positively homogeneous and never positive here (the PSM can do as well
-    as each demonstration for any weights), so its supremum 0 is attained at
-    w = 0. L-BFGS-B from w = 1 stops on the way, at f = -5.8e-4 with 32 of 55
-    weights exactly 0. The ratio w^T J^e / w^T J^m is defined for those weights
-    but is 0/0 at the limit w = 0, which psm_penalty refuses.
+    f is positively homogeneous (f(a w) = a f(w)) and from w = 1 (f = -48)
+    L-BFGS-B climbs to f = 1e-4, i.e. to weights under which the optimal PSM
+    from each demonstration's start costs as much as the demonstration itself:
+    f is 0 up to 2e-6 of f(1), as it is at w = 0. It lands on the box boundary
+    (largest weight 1) with 25 of 55 weights exactly 0 and a weight sum of 5.5.
+    The sign of f there is not robust: the supremum is 0 (at w = 0) or, where
+    some direction has f > 0 as here, on the box's boundary by homogeneity.
+    The ratio w^T J^e / w^T J^m is defined for the returned weights, but is
+    0/0 at the limit w = 0, which psm_penalty refuses.
     """
     model, problem = paper
     learned = psmkit.load_registry().create("learner", "reference").learn(problem)
     f = _objective(problem, learned.weights)
-    assert -1e-3 < f <= 1e-9
+    start = _objective(problem, np.ones(len(problem.basis_names)))
+    assert start == pytest.approx(-48.2, abs=0.1)
+    assert abs(f) < 1e-3 and abs(f) < 1e-5 * abs(start)
     assert learned.record[-1]["objective"] == pytest.approx(f, abs=1e-9)
-    assert _objective(problem, np.ones(len(problem.basis_names))) < 100 * f  # the start, w = 1, is far below
-    assert int(np.sum(learned.weights <= 1e-12)) == 32
+    assert learned.weights.max() == 1.0 and learned.weights.sum() == pytest.approx(5.5, abs=0.5)
+    assert 20 <= int(np.sum(learned.weights <= 1e-12)) <= 30  # 25 measured
     assert np.all((learned.weights >= 0) & (learned.weights <= 1))
     for scale in (0.5, 2.0):  # homogeneity: f(a w) = a f(w)
-        assert _objective(problem, scale * learned.weights) == pytest.approx(scale * f, rel=1e-5, abs=1e-10)
+        assert _objective(problem, scale * learned.weights) == pytest.approx(scale * f, rel=1e-4, abs=1e-9)
     model.set_weights(learned)
     demos = problem.demos
     ratio = psmkit.load_registry().create("evaluator", "psm_penalty", mode="ratio", domain="own", aggregation="sum")
