@@ -77,21 +77,29 @@ class PSMWeightProblem:
         self.pairs = list(pairs)
         self.demos = list(demos)
         self.fast = bool(fast)
-        space = model.space
         self.basis_names = tuple(b.name for _, b in pairs)
         self.groups = tuple(b.group for _, b in pairs)
         self.model_side = np.array([b.model_side for _, b in pairs], dtype=bool)
-        self.expert_values = np.array(
-            [
-                [
-                    family.expert_value(basis, space, demo) if family is not None else basis_expert_value(space, basis, demo)
-                    for family, basis in pairs
-                ]
-                for demo in demos
-            ]
-        ).reshape(len(self.demos), len(self.pairs))
+        self._expert_values: np.ndarray | None = None
         self._qps: dict[int, tuple[FastQP | WeightedQP, np.ndarray]] = {}
         self.solves = 0
+
+    @property
+    def expert_values(self) -> np.ndarray:
+        """``J^e_b(d)``, shape (N, K), computed on first use."""
+        if self._expert_values is None:
+            space = self.model.space
+            self._expert_values = np.array(
+                [
+                    [
+                        family.expert_value(basis, space, demo)
+                        if family is not None else basis_expert_value(space, basis, demo)
+                        for family, basis in self.pairs
+                    ]
+                    for demo in self.demos
+                ]
+            ).reshape(len(self.demos), len(self.pairs))
+        return self._expert_values
 
     @classmethod
     def from_model(cls, model: PhaseSpaceModel, demos: Sequence[Demonstration], fast: bool = True) -> PSMWeightProblem:

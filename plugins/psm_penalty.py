@@ -525,13 +525,13 @@ class PSMPenalty(psmkit.Evaluator):
 
     def _ratio(self, demo: psmkit.Demonstration) -> tuple[float, dict[str, float], np.ndarray, np.ndarray]:
         """Published eq. 20 over the model-side bases: total, per group, J^e and J^m (model order)."""
-        from psmkit_plugins.psm_learning import PSMWeightProblem, basis_expert_value
+        from psmkit_plugins.psm_learning import PSMWeightProblem
 
         model = self.model
         problem = PSMWeightProblem.from_model(model, [demo])
         weights = np.asarray(model.weights, dtype=float)
         model_values = problem.solve_inner(weights, 0)
-        expert = np.array([basis_expert_value(self.space, b, demo) if b.model_side else 0.0 for b in model.bases])
+        expert = np.where([b.model_side for b in model.bases], problem.expert_values[0], 0.0)
         groups = np.array([b.group for b in model.bases])
         breakdown = {}
         for group in dict.fromkeys(groups):

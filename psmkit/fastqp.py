@@ -5,7 +5,8 @@ re-solves it hundreds of times with new weights, where CVXPY's canonicalisation
 and its PROXQP interface (which densifies every call) dominate. :class:`FastQP`
 takes the same terms and constraint blocks and keeps
 
-- the stacked sparse map ``M`` (the rows of every ``L_k``) and ``r``, so that
+- the stacked map ``M`` (the rows of every ``L_k``; sparse beyond
+  :data:`DENSE_LIMIT` parameters) and ``r``, so that
   ``H(w) = 2 (M^T diag(w_rows) M + rho I)`` and ``g(w) = -2 M^T (w_rows * r)``
   (never one dense Gram matrix per basis);
 - the decoupled blocks of the problem: variables linked by a basis or a
@@ -35,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from psmkit.convex import REGULARISATION, QPSolution
 from psmkit.errors import ConfigError, InfeasibleError, SolverError
@@ -42,6 +44,8 @@ from psmkit.interfaces import LinearConstraints
 
 __all__ = ["FastQP", "QPBlock"]
 
+#: Largest number of parameters for which the stacked map M is kept dense.
+DENSE_LIMIT = 500
 #: Finite stand-in for an infinite bound (proxsuite takes finite arrays).
 _INFINITE = 1e20
 #: Multipliers above this (relative to the largest) mark an active inequality.
@@ -80,28 +84,6 @@ class QPBlock:
     def has_inequalities(self) -> bool:
         """Whether the block needs an iterative QP solver (else one KKT solve)."""
         return self.C.shape[0] > 0
-
-
-def _components(n: int, groups: list[np.ndarray]) -> list[np.ndarray]:
-    """Connected components of ``range(n)`` where each array in ``groups`` links its members."""
-    parent = np.arange(n)
-
-    def find(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for members in groups:
-        if members.size < 2:
-            continue
-        root = find(int(members[0]))
-        for other in members[1:]:
-            other_root = find(int(other))
-            if other_root != root:
-                parent[other_root] = root
-    roots = np.array([find(i) for i in range(n)])
-    return [np.flatnonzero(roots == root) for root in np.unique(roots)]
 
 
 class FastQP:
@@ -148,17 +130,22 @@ class FastQP:
         self.context = context
         self.eps_abs = float(eps_abs)
         self.constraint_sets = list(constraints)
-        blocks_L = [sp.csr_matrix(L) for L, _ in terms]
-        for k, L in enumerate(blocks_L):
+        for k, (L, _) in enumerate(terms):
             if L.shape[1] != self.n_params:
                 raise ConfigError(f"basis term {k} has {L.shape[1]} columns, expected {self.n_params}")
-        self.n_bases = len(blocks_L)
-        self.M = sp.vstack(blocks_L, format="csr") if blocks_L else sp.csr_matrix((0, self.n_params))
+        self.n_bases = len(terms)
+        # Dense for the small problems of the built-in models (P <= DENSE_LIMIT), sparse beyond.
+        dense = self.n_params <= DENSE_LIMIT
+        if not terms:
+            self.M = np.zeros((0, self.n_params)) if dense else sp.csr_matrix((0, self.n_params))
+        elif dense:
+            self.M = np.vstack([L.toarray() if sp.issparse(L) else np.asarray(L, dtype=float) for L, _ in terms])
+        else:
+            self.M = sp.vstack([sp.csr_matrix(L) for L, _ in terms], format="csr")
         self.r = np.concatenate([np.asarray(r, dtype=float) for _, r in terms]) if terms else np.zeros(0)
-        self.row_basis = np.concatenate(
-            [np.full(L.shape[0], k, dtype=int) for k, L in enumerate(blocks_L)]
-        ) if blocks_L else np.zeros(0, dtype=int)
-        column_norms = np.asarray(self.M.multiply(self.M).sum(axis=0)).ravel()
+        self.row_basis = np.repeat(np.arange(self.n_bases), [L.shape[0] for L, _ in terms]).astype(int)
+        squares = self.M.multiply(self.M) if sp.issparse(self.M) else self.M**2
+        column_norms = np.asarray(squares.sum(axis=0)).ravel()
         self.rho = REGULARISATION * max(float(column_norms.mean()) if column_norms.size else 0.0, 1e-12)
         A = np.vstack([c.A for c in self.constraint_sets if c.A.shape[0]]) if any(
             c.A.shape[0] for c in self.constraint_sets
@@ -182,18 +169,21 @@ class FastQP:
     # -- structure ----------------------------------------------------------------
     def _split(self, A, lower, upper, labels, decouple: bool) -> list[QPBlock]:
         P = self.n_params
+        pattern = sp.csr_matrix(self.M != 0) if not sp.issparse(self.M) else (self.M != 0).tocsr()
         if decouple:
-            links = [self.M.indices[self.M.indptr[i] : self.M.indptr[i + 1]] for i in range(self.M.shape[0])]
-            links += [np.flatnonzero(row) for row in A]
-            components = _components(P, links)
+            # Variables are linked when a basis row or a constraint row holds both.
+            incidence = sp.vstack([pattern, sp.csr_matrix(A != 0)]).astype(float)
+            _, label = connected_components((incidence.T @ incidence) != 0, directed=False)
+            components = [np.flatnonzero(label == c) for c in np.unique(label)]
         else:
             components = [np.arange(P)]
-        M_csc = self.M.tocsc()
+        pattern = pattern.tocsc()
+        dense = np.asarray(self.M.toarray() if sp.issparse(self.M) else self.M)
         equal = lower == upper
         blocks = []
         for columns in components:
-            touched = np.unique(M_csc[:, columns].indices)
-            sub = self.M[touched][:, columns].toarray()
+            touched = np.unique(pattern[:, columns].indices)
+            sub = dense[np.ix_(touched, columns)]
             inside = np.abs(A[:, columns]).sum(axis=1) > 0 if A.shape[0] else np.zeros(0, dtype=bool)
             eq_rows = np.flatnonzero(inside & equal)
             in_rows = np.flatnonzero(inside & ~equal)
