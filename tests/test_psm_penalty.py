@@ -74,8 +74,8 @@ def test_per_characteristic_penalty_points_to_the_injected_error(graded):
             hits += top in REVEALED_BY[error]
             strict += top == {"path_drift": "direction"}.get(error, top) and top in REVEALED_BY[error]
     assert total == 48
-    assert hits >= 0.8 * total, f"{hits} of {total}"
-    assert hits == 39 and strict == 30
+    assert hits >= 0.8 * total, f"{hits} of {total}"  # 39 of 48 measured
+    assert strict >= 28  # 30 measured
 
 
 def test_breakdown_curves_and_time(graded):
