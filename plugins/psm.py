@@ -23,6 +23,11 @@ control_rate : float, default 1000 Hz
 positivity_points : int, default 40 per segment (``xdot^2 >= min_energy`` checked there)
 solver : "proxqp" (default), "osqp" or "clarabel"
 min_energy : float, default 1e-4 rad^2/s^2 (the eps of ``xdot^2 >= eps``)
+map_timing_targets : bool, default True
+    Map the expert timing targets onto each reproduction's phase range: a
+    goal short of (or past) the training range gets the same motion over a
+    shorter (longer) range in the same time, ``xdot^2 -> xdot^2 / k^2`` and
+    ``u -> u / k`` at the matching phase ``x_0 + k (x - x_start)``.
 """
 
 from __future__ import annotations
@@ -426,6 +431,7 @@ class PhaseSpaceModel(TrajectoryModel):
         settle_tolerance: float = 5e-4,
         terminal_stiffness: float | None = None,
         verify_points: int = 200,
+        map_timing_targets: bool = True,
     ) -> None:
         if solver not in SOLVERS:
             raise ConfigError(f"psm: unknown solver {solver!r}; choose one of {sorted(SOLVERS)}")
@@ -439,6 +445,7 @@ class PhaseSpaceModel(TrajectoryModel):
             control_rate=float(control_rate), positivity_points=int(positivity_points), solver=solver,
             min_energy=float(min_energy), max_backward_fraction=float(max_backward_fraction),
             settle_tolerance=float(settle_tolerance), verify_points=int(verify_points),
+            map_timing_targets=bool(map_timing_targets),
             terminal_stiffness=None if terminal_stiffness is None else float(terminal_stiffness),
         )
         self.space: PSMSpace | None = None
@@ -447,6 +454,7 @@ class PhaseSpaceModel(TrajectoryModel):
         self.weights_learner = ""
         self.mean_goal: np.ndarray | None = None
         self.mean_goal_phase = 0.0
+        self.reference_phase_range = (0.0, 0.0)
 
     # -- fitting ------------------------------------------------------------------------
     def fit(self, demos: Sequence[Demonstration]) -> PhaseSpaceModel:
@@ -460,6 +468,7 @@ class PhaseSpaceModel(TrajectoryModel):
         profiles = [transform.profile(d) for d in demos]
         self.mean_goal = np.mean([d.q_smooth[p.stop - 1] for d, p in zip(demos, profiles)], axis=0)
         self.mean_goal_phase = float(np.mean([p.x[-1] for p in profiles]))
+
         self.bases, self.weights = [], None
         return self
 
@@ -485,6 +494,12 @@ class PhaseSpaceModel(TrajectoryModel):
         space.set_desired(grid, tables, timing)
         self.bases = [b for _, b in pairs]
         self._families = pairs
+        # where the timing targets come from: the range a reproduction from a training
+        # demonstration's first to its last sample spans (rest included)
+        self.reference_phase_range = (
+            float(np.mean([space.transform.phase(d.q_smooth[0]) for d in demos])),
+            float(np.mean([space.transform.phase(d.q_smooth[-1]) for d in demos])),
+        )
         problem = PSMWeightProblem(self, pairs, list(demos))
         self.weights = problem.normalising_weights()
         self.weights_learner = "normalised"
@@ -643,13 +658,15 @@ class PhaseSpaceModel(TrajectoryModel):
             goal_velocity = np.zeros(n)
         x_goal = self.mean_goal_phase if goal is None else float(space.transform.phase(goal))
         bound = self.bind(start, start_velocity, x_goal)
+        if self.options["map_timing_targets"]:
+            bound = bound.with_reference_range(*self.reference_phase_range)
         speed_limits = [getattr(c, "max_phase_speed", None) for c in constraints]
         speed_limits = [v for v in speed_limits if v is not None]
         scale = 1.0
         if speed_limits:
             grid = np.linspace(bound.context.x_start, bound.context.x_goal, 400)
             peak = max(
-                (float(np.max(space.desired(b, grid))) for b in self.bases if b.characteristic == "kinetic_energy"),
+                (float(np.max(bound.desired(b, grid))) for b in self.bases if b.characteristic == "kinetic_energy"),
                 default=0.0,
             )
             if peak > 0:
@@ -850,6 +867,7 @@ class PhaseSpaceModel(TrajectoryModel):
             "options": self.options,
             "joint_names": list(self.joint_names),
             "mean_goal_phase": self.mean_goal_phase,
+            "reference_phase_range": list(self.reference_phase_range),
             "weights_learner": self.weights_learner,
             "timing_bases": sorted(space._timing_scaled),
             "bases": [
@@ -868,6 +886,7 @@ class PhaseSpaceModel(TrajectoryModel):
         model.joint_names = tuple(meta["joint_names"])
         model.mean_goal = arrays["mean_goal"]
         model.mean_goal_phase = float(meta["mean_goal_phase"])
+        model.reference_phase_range = tuple(meta.get("reference_phase_range", (transform.cut_points[0], model.mean_goal_phase)))
         model.bases = [Basis(**b) for b in meta["bases"]]
         model.weights_learner = meta.get("weights_learner", "")
         if model.bases:

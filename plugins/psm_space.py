@@ -109,6 +109,9 @@ class Context:
     x_goal: float
     energy_start: float
     timing_scale: float = 1.0
+    #: (r0, r1): the phase range the timing targets were learned on; the targets are
+    #: mapped onto [x_start, x_goal] as the same motion over a longer or shorter range.
+    reference_range: tuple[float, float] | None = None
 
 
 class PSMSpace(CharacteristicSpace):
@@ -179,6 +182,18 @@ class PSMSpace(CharacteristicSpace):
         other = object.__new__(PSMSpace)
         other.__dict__.update(self.__dict__)
         other.context = replace(self._require_context(), timing_scale=float(scale))
+        return other
+
+    def with_reference_range(self, low: float, high: float) -> PSMSpace:
+        """The same context with timing targets mapped from the phase range [low, high].
+
+        A motion of the same duration over a range shorter or longer by ``1/k``
+        has ``xdot^2`` smaller by ``k^2`` and ``u`` by ``k`` at the matching phase
+        ``low + k (x - x_start)``, ``k = (high - low) / (x_goal - x_start)``.
+        """
+        other = object.__new__(PSMSpace)
+        other.__dict__.update(self.__dict__)
+        other.context = replace(self._require_context(), reference_range=(float(low), float(high)))
         return other
 
     def _require_context(self) -> Context:
@@ -278,9 +293,17 @@ class PSMSpace(CharacteristicSpace):
         table = self._desired.get(basis.name)
         if table is None:
             raise ConfigError(f"no desired values for basis {basis.name!r}; fit the objectives first")
-        values = np.interp(x, self._desired_grid, table)
-        if basis.name in self._timing_scaled and self.context is not None:
-            values = values * self.context.timing_scale
+        context = self.context
+        timing = basis.name in self._timing_scaled and context is not None
+        if timing and context.reference_range is not None and context.x_goal > context.x_start:
+            low, high = context.reference_range
+            k = (high - low) / (context.x_goal - context.x_start)
+            values = np.interp(low + k * (np.asarray(x) - context.x_start), self._desired_grid, table)
+            values = values / (k * k if basis.characteristic == "kinetic_energy" else k)
+        else:
+            values = np.interp(x, self._desired_grid, table)
+        if timing:
+            values = values * context.timing_scale
         return values
 
     def desired_grid(self) -> np.ndarray:

@@ -37,16 +37,16 @@ def test_every_group_of_the_defaults_list_exists():
 
 def test_default_config_matches_the_api_defaults(composer):
     config = plain(composer())
-    assert config["model"] == {
-        "name": "psm",
-        "n_cut_points": 6,
-        "order": 4,
-        "stiffness": 100.0,
-        "damping": 20.0,
-        "control_rate": 1000.0,
-        "positivity_points": 40,
-        "solver": "proxqp",
-    }
+    assert config["model"]["name"] == "psm"
+    # every option the config sets is the model's own default: the API and the CLI agree
+    import inspect
+
+    from psmkit_plugins.psm import PhaseSpaceModel
+
+    defaults = {k: p.default for k, p in inspect.signature(PhaseSpaceModel).parameters.items()}
+    options = {k: v for k, v in config["model"].items() if k != "name"}
+    assert {"n_cut_points", "order", "stiffness", "damping", "map_timing_targets"} <= set(options)
+    assert options == {k: defaults[k] for k in options}
     assert config["objectives"] == psmkit.DEFAULTS["objectives"]
     assert component(config, "learner") == psmkit.DEFAULTS["learner"]
     assert component(config, "evaluator") == psmkit.DEFAULTS["evaluator"]

@@ -77,8 +77,9 @@ def test_expert_timing_targets_are_scaled_into_a_uniform_stretch(shoulder_press,
     plan = model_with(data).plan(start, goal, constraints=[PhaseVelocityLimit(V_MAX)])
     scale = plan.info["timing_scale"]
     phases = np.linspace(free_plan.x_start, free_plan.x_goal, 400)
+    # the timing targets of this start/goal context (mapped onto its phase range)
     peak_target = max(
-        float(np.max(free_model.space.desired(b, phases))) for b in free_model.bases if b.characteristic == "kinetic_energy"
+        float(np.max(free_plan.space.desired(b, phases))) for b in free_model.bases if b.characteristic == "kinetic_energy"
     )
     assert scale == pytest.approx(V_MAX**2 / peak_target, rel=1e-12)
     assert 0.2 < scale < 0.5  # measured 0.33

@@ -36,14 +36,14 @@ def _path_by_phase(trajectory, phases):
 
 
 def _tight(setup, robot, kind):
-    """Options that make one kind bind: about 70 % of the unconstrained peak (torque: the joint
+    """Options that make one kind bind: about 50 % of the unconstrained peak (torque: the joint
     where motion, not gravity, sets the peak, limited between its gravity and its peak torque)."""
     _, _, free = setup
     model = load_robot(robot, free.joint_names)
     off = {k: False for k in ("position", *TIMING_KINDS) if k != kind}
     if kind != "torque":
         peak = max(limit_report(free, model, kinds=(kind,))["fractions"][j][kind] for j in model.joint_names)
-        return {"robot": robot, f"{kind}_scale": 0.7 * peak, **off}
+        return {"robot": robot, f"{kind}_scale": 0.5 * peak, **off}
     total = np.abs(model.inverse_dynamics(free.q, free.qd, free.qdd)).max(0) / model.torque_limit
     gravity = np.abs(model.gravity(free.q)).max(0) / model.torque_limit
     j = int(np.argmax(total - gravity / 0.98))
