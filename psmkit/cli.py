@@ -168,7 +168,7 @@ def _reproduce(
     )
     report = trajectory.info.get("limit_report")
     if report:
-        console.print(format_limit_report(report))
+        print(format_limit_report(report))  # plain: a rich console would wrap the wide table
     console.print(f"trajectory written to {_shown(path)}")
 
 
