@@ -252,3 +252,19 @@ def test_main_job_on_the_quick_preset_writes_every_table_and_figure(tmp_path, ca
     assert "![reproduction/lateral_raise](reproduction_lateral_raise.png)" in report
     assert "| lateral_raise | velocity_limit | psm |" in report
     assert (out_dir / "models" / "lateral_raise" / "model.json").is_file()
+
+
+def test_reproduce_under_robot_limits_prints_the_peak_to_limit_table(tmp_path, capsys):
+    import psmkit
+
+    demos = psmkit.load_dataset("synthetic", exercise="lateral_raise")
+    model_dir = psmkit.train(demos, evaluator=None).save(tmp_path / "model")
+    _, run = run_dir(tmp_path, "reproduce")
+    arguments = ["reproduce", f"model_path={model_dir}", "demo_index=5", "constraints=robot_limits", "robot=arm4", run]
+    assert main(arguments) == 0
+    out = capsys.readouterr().out
+    assert "peak / limit on robot arm4 (verified on the rolled-out motion):" in out
+    rows = [line for line in out.splitlines() if line.startswith(("shoulder_", "elbow_"))]
+    assert [r.split()[0] for r in rows] == ["shoulder_abduction", "shoulder_flexion", "shoulder_int_rotation", "elbow_flexion"]
+    fractions = [float(cell) for row in rows for cell in re.findall(r"(\d+\.\d+) \(", row)]
+    assert len(fractions) == 16 and max(fractions) <= 1.01
