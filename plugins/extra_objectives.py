@@ -73,6 +73,9 @@ _PROFILES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 def phase_profile(space: psmkit.CharacteristicSpace, demo: psmkit.Demonstration) -> Any:
     """The demonstration's samples in phase coordinates (``space.transform.profile``), cached per
     demonstration and transform."""
+    own = getattr(space, "profile", None)
+    if callable(own):  # the space caches its profiles (the psm's does)
+        return own(demo)
     transform = getattr(space, "transform", None)
     if transform is None or not hasattr(transform, "profile"):
         raise ConfigError(

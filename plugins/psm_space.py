@@ -16,12 +16,13 @@ E(x) = xdot^2 = E_I + 2 integral_{x_I}^{x} u(y) dy, quadratic on each segment.
 
 from __future__ import annotations
 
+import functools
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.interpolate import make_smoothing_spline
+from scipy.interpolate import BSpline, make_smoothing_spline
 
 from psmkit.demonstration import Demonstration
 from psmkit.errors import ConfigError, TooFewSamplesError
@@ -70,14 +71,14 @@ class ExpertCurves:
             )
         self.x_range = (float(x[0]), float(x[-1]))
         grid = np.linspace(x[0], x[-1], EXPERT_GRID)
-        penalty = (EXPERT_GRID - 1) * bandwidth**4 * (x[-1] - x[0]) ** 3
         lateral = profile.q_phase[keep, 1:]
         energy = profile.xdot[keep] ** 2
-        self._lateral = [
-            make_smoothing_spline(grid, np.interp(grid, x, lateral[:, i]), lam=penalty)
-            for i in range(lateral.shape[1])
-        ]
-        self._energy = make_smoothing_spline(grid, np.interp(grid, x, energy), lam=penalty)
+        columns = [np.interp(grid, x, lateral[:, i]) for i in range(lateral.shape[1])]
+        columns.append(np.interp(grid, x, energy))
+        # penalty (G - 1) bw^4 R^3 over the range R is (G - 1) bw^4 over the unit interval
+        spline = _smoothing_spline(x[0], x[-1] - x[0], np.column_stack(columns), (EXPERT_GRID - 1) * bandwidth**4)
+        self._lateral = [_Column(spline, i) for i in range(lateral.shape[1])]
+        self._energy = _Column(spline, lateral.shape[1])
         self._held = lateral[[0, -1]]
 
     def __call__(self, characteristic: str, dim: int | None, x: np.ndarray) -> np.ndarray:
@@ -99,6 +100,35 @@ class ExpertCurves:
         if order is None:
             raise ConfigError(f"unknown characteristic {characteristic!r}; known: {sorted(CHARACTERISTICS)}")
         return np.where(inside, spline(xc, nu=order), 0.0)
+
+
+@functools.lru_cache(maxsize=8)
+def _unit_smoother(points: int, penalty: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """Knots, the linear map from samples to coefficients, and the degree of the penalised
+    smoothing spline on ``points`` evenly spaced samples of [0, 1] with this penalty."""
+    unit = make_smoothing_spline(np.linspace(0.0, 1.0, points), np.eye(points), lam=penalty, axis=0)
+    return unit.t, unit.c, unit.k
+
+
+def _smoothing_spline(start: float, width: float, samples: np.ndarray, penalty: float) -> BSpline:
+    """``make_smoothing_spline`` of samples (shape (points, m)) on an even grid of [start, start + width].
+
+    The smoother is linear in the samples and, with the penalty scaled by ``width^3``, the same
+    for every width once the grid is mapped to [0, 1]: it is built once and applied as a matrix.
+    """
+    knots, operator, degree = _unit_smoother(samples.shape[0], float(penalty))
+    return BSpline(start + width * knots, operator @ samples, degree)
+
+
+class _Column:
+    """One column of a vector-valued spline, called like a scalar spline."""
+
+    def __init__(self, spline, column: int) -> None:
+        self.spline = spline
+        self.column = column
+
+    def __call__(self, x: np.ndarray, nu: int = 0) -> np.ndarray:
+        return self.spline(x, nu=nu)[..., self.column]
 
 
 @dataclass(frozen=True)
@@ -142,6 +172,7 @@ class PSMSpace(CharacteristicSpace):
         self.dimension_names = tuple(f"lateral_{i + 1}" for i in range(transform.n_joints - 1))
         self.context: Context | None = None
         self._curves: weakref.WeakKeyDictionary[Demonstration, ExpertCurves] = weakref.WeakKeyDictionary()
+        self._profiles: weakref.WeakKeyDictionary[Demonstration, PhaseProfile] = weakref.WeakKeyDictionary()
         self._desired_grid = np.zeros(0)
         self._desired: dict[str, np.ndarray] = {}
         self._timing_scaled: set[str] = set()
@@ -255,11 +286,19 @@ class PSMSpace(CharacteristicSpace):
         return rows, np.zeros(x.size)
 
     # -- expert side ------------------------------------------------------------------
+    def profile(self, demo: Demonstration) -> PhaseProfile:
+        """The (cached) phase profile of a demonstration, reversals repaired, never refused."""
+        profile = self._profiles.get(demo)
+        if profile is None:
+            profile = self.transform.profile(demo, strict=False)
+            self._profiles[demo] = profile
+        return profile
+
     def curves(self, demo: Demonstration) -> ExpertCurves:
         """The (cached) expert curves of a demonstration."""
         curves = self._curves.get(demo)
         if curves is None:
-            curves = ExpertCurves(self.transform.profile(demo, strict=False), self.expert_bandwidth)
+            curves = ExpertCurves(self.profile(demo), self.expert_bandwidth)
             self._curves[demo] = curves
         return curves
 

@@ -48,7 +48,7 @@ def test_reference_learner_is_pinned_degenerate_and_its_ratio_undefined_at_the_l
     L-BFGS-B climbs to f = 1e-4, i.e. to weights under which the optimal PSM
     from each demonstration's start costs as much as the demonstration itself:
     f is 0 up to 2e-6 of f(1), as it is at w = 0. It lands on the box boundary
-    (largest weight 1) with 25 of 55 weights exactly 0 and a weight sum of 5.5.
+    (largest weight 1) with 25-33 of 55 weights exactly 0 and a weight sum of 5.5.
     The sign of f there is not robust: the supremum is 0 (at w = 0) or, where
     some direction has f > 0 as here, on the box's boundary by homogeneity.
     The ratio w^T J^e / w^T J^m is defined for the returned weights, but is
@@ -62,7 +62,9 @@ def test_reference_learner_is_pinned_degenerate_and_its_ratio_undefined_at_the_l
     assert abs(f) < 1e-3 and abs(f) < 1e-5 * abs(start)
     assert learned.record[-1]["objective"] == pytest.approx(f, abs=1e-9)
     assert learned.weights.max() == 1.0 and learned.weights.sum() == pytest.approx(5.5, abs=0.5)
-    assert 20 <= int(np.sum(learned.weights <= 1e-12)) <= 30  # 25 measured
+    # many weights exactly 0; which and how many is not unique at a degenerate optimum
+    # (25 and 33 measured, moving with 1e-10 changes in the expert curves)
+    assert 15 <= int(np.sum(learned.weights <= 1e-12)) <= 45
     assert np.all((learned.weights >= 0) & (learned.weights <= 1))
     for scale in (0.5, 2.0):  # homogeneity: f(a w) = a f(w)
         assert _objective(problem, scale * learned.weights) == pytest.approx(scale * f, rel=1e-4, abs=1e-9)
