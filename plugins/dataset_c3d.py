@@ -28,6 +28,7 @@ from psmkit.preprocessing import (
     MarkerPreprocessing,
     MissingMarkerError,
     UnreadableFileError,
+    empty_dataset_error,
     labelled_files,
     process_arm_episode,
 )
@@ -252,15 +253,7 @@ class C3dDataset(psmkit.DatasetSource):
             except (DatasetError, DemonstrationError) as error:
                 self._drop(item.name, error)
         if not demos:
-            reasons = "; ".join(f"{d.name}: {d.reason}" for d in self.dropped[:5])
-            raise DatasetError(
-                f"c3d folder {str(root)!r} yielded no demonstrations"
-                + (
-                    f" ({len(self.dropped)} dropped: {reasons})"
-                    if self.dropped
-                    else " (no .c3d files found)"
-                )
-            )
+            raise empty_dataset_error(f"c3d folder {str(root)!r}", self.dropped, "no .c3d files found")
         return demos
 
 

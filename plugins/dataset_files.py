@@ -37,6 +37,7 @@ from psmkit.preprocessing import (
     NonNumericCellError,
     RecordingFormatError,
     UnreadableFileError,
+    empty_dataset_error,
     labelled_files,
     parse_numeric_table,
 )
@@ -305,15 +306,7 @@ class FilesDataset(psmkit.DatasetSource):
                     )
             demos = [d for d in demos if d.joint_names == common]
         if not demos:
-            reasons = "; ".join(f"{d.name}: {d.reason}" for d in self.dropped[:5])
-            raise DatasetError(
-                f"files dataset {str(root)!r} yielded no demonstrations"
-                + (
-                    f" ({len(self.dropped)} dropped: {reasons})"
-                    if self.dropped
-                    else " (no .csv or .npz files found)"
-                )
-            )
+            raise empty_dataset_error(f"files dataset {str(root)!r}", self.dropped, "no .csv or .npz files found")
         return demos
 
 

@@ -38,6 +38,7 @@ from psmkit.preprocessing import (
     ColumnCountError,
     MarkerPreprocessing,
     UnreadableFileError,
+    empty_dataset_error,
     occluded,
     parse_numeric_table,
     process_arm_episode,
@@ -389,11 +390,7 @@ class UiprmdDataset(psmkit.DatasetSource):
                     self._drop(episode.name, error)
         demos = self._label_therapist(demos)
         if not demos:
-            reasons = "; ".join(f"{d.name}: {d.reason}" for d in self.dropped[:5])
-            raise DatasetError(
-                f"uiprmd {self.options['movement']} under {str(root)!r} yielded no demonstrations"
-                + (f" ({len(self.dropped)} dropped: {reasons})" if self.dropped else "")
-            )
+            raise empty_dataset_error(f"uiprmd {self.options['movement']} under {str(root)!r}", self.dropped)
         return demos
 
     def _label_therapist(self, demos: list[psmkit.Demonstration]) -> list[psmkit.Demonstration]:

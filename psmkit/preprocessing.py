@@ -55,6 +55,7 @@ from psmkit.interfaces import DroppedItem
 from psmkit.kinematics import arm_kinematics, detect_side
 
 __all__ = [
+    "empty_dataset_error",
     "RecordingFormatError",
     "UnreadableFileError",
     "ColumnCountError",
@@ -94,6 +95,19 @@ __all__ = [
 
 
 # ------------------------------------------------------------------------------- reading
+
+
+def empty_dataset_error(what: str, dropped: Sequence[DroppedItem], nothing_found: str = "") -> DatasetError:
+    """The error a loader raises when it kept nothing: what it read, and the first dropped reasons.
+
+    ``nothing_found`` is appended when nothing was dropped either (e.g. "no .c3d files found").
+    """
+    if dropped:
+        reasons = "; ".join(f"{d.name}: {d.reason}" for d in dropped[:5])
+        detail = f" ({len(dropped)} dropped: {reasons})"
+    else:
+        detail = f" ({nothing_found})" if nothing_found else ""
+    return DatasetError(f"{what} yielded no demonstrations{detail}")
 
 
 def parse_numeric_table(
