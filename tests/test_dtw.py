@@ -7,35 +7,12 @@ import json
 import numpy as np
 import pytest
 from dtaidistance import dtw, dtw_ndim
+from fixtures import JOINTS, minimum_jerk_demo
 from sklearn.metrics import roc_auc_score
 
 import psmkit
 from psmkit import ConfigError, ModelFormatError
 from psmkit_plugins.dtw import DTWEvaluator
-
-JOINTS = ("shoulder_abduction", "shoulder_flexion", "shoulder_int_rotation", "elbow_flexion")
-START = np.array([0.10, 0.05, 0.00, 0.20])
-GOAL = np.array([1.50, 0.25, 0.15, 0.30])
-
-
-def minimum_jerk_demo(
-    seed: int,
-    duration: float = 1.5,
-    goal_scale: float = 1.0,
-    bump: float = 0.15,
-    label: str = "therapist",
-) -> psmkit.Demonstration:
-    """Minimum-jerk motion (range scaled by goal_scale) plus a flexion bump and 3 mrad noise."""
-    rng = np.random.default_rng(seed)
-    start = START + rng.normal(0, 0.02, 4)
-    goal = start + (GOAL + rng.normal(0, 0.02, 4) - start) * goal_scale
-    t = np.arange(0.0, duration + 1e-9, 0.01)
-    s = t / duration
-    blend = 10 * s**3 - 15 * s**4 + 6 * s**5
-    q = start + (goal - start) * blend[:, None]
-    q[:, 1] += bump * np.sin(np.pi * s) ** 2
-    q += rng.normal(0, 0.003, q.shape)
-    return psmkit.Demonstration(t, q, JOINTS, label=label, name=f"{label}_{seed}")
 
 
 @pytest.fixture(scope="module")

@@ -8,6 +8,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from fixtures import GOAL, JOINTS, START, minimum_jerk_demo
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.metrics import roc_auc_score
 from sklearn.mixture import GaussianMixture
@@ -21,31 +22,6 @@ from psmkit_plugins.gmm import (
     fit_time_gmm,
     time_normalised_samples,
 )
-
-JOINTS = ("shoulder_abduction", "shoulder_flexion", "shoulder_int_rotation", "elbow_flexion")
-START = np.array([0.10, 0.05, 0.00, 0.20])
-GOAL = np.array([1.50, 0.25, 0.15, 0.30])
-
-
-def minimum_jerk_demo(
-    seed: int,
-    duration: float = 1.5,
-    goal_scale: float = 1.0,
-    bump: float = 0.15,
-    noise: float = 0.003,
-    label: str = "therapist",
-) -> psmkit.Demonstration:
-    """Minimum-jerk motion (range scaled by goal_scale) plus a flexion bump and sensor noise."""
-    rng = np.random.default_rng(seed)
-    start = START + rng.normal(0, 0.02, 4)
-    goal = start + (GOAL + rng.normal(0, 0.02, 4) - start) * goal_scale
-    t = np.arange(0.0, duration + 1e-9, 0.01)
-    s = t / duration
-    blend = 10 * s**3 - 15 * s**4 + 6 * s**5
-    q = start + (goal - start) * blend[:, None]
-    q[:, 1] += bump * np.sin(np.pi * s) ** 2
-    q += rng.normal(0, noise, q.shape)
-    return psmkit.Demonstration(t, q, JOINTS, label=label, name=f"{label}_{seed}")
 
 
 @pytest.fixture(scope="module")
