@@ -203,17 +203,11 @@ class PSMSpace(CharacteristicSpace):
 
     def bound(self, x_start: float, x_goal: float, energy_start: float, timing_scale: float = 1.0) -> PSMSpace:
         """A copy bound to one start/goal context (shares curves and desired tables)."""
-        other = object.__new__(PSMSpace)
-        other.__dict__.update(self.__dict__)
-        other.context = Context(float(x_start), float(x_goal), float(max(energy_start, 0.0)), float(timing_scale))
-        return other
+        return self._with_context(Context(float(x_start), float(x_goal), float(max(energy_start, 0.0)), float(timing_scale)))
 
     def with_timing_scale(self, scale: float) -> PSMSpace:
         """The same context with timing targets scaled by ``scale`` (a uniform time stretch)."""
-        other = object.__new__(PSMSpace)
-        other.__dict__.update(self.__dict__)
-        other.context = replace(self._require_context(), timing_scale=float(scale))
-        return other
+        return self._with_context(replace(self._require_context(), timing_scale=float(scale)))
 
     def with_reference_range(self, low: float, high: float) -> PSMSpace:
         """The same context with timing targets mapped from the phase range [low, high].
@@ -222,9 +216,13 @@ class PSMSpace(CharacteristicSpace):
         has ``xdot^2`` smaller by ``k^2`` and ``u`` by ``k`` at the matching phase
         ``low + k (x - x_start)``, ``k = (high - low) / (x_goal - x_start)``.
         """
+        return self._with_context(replace(self._require_context(), reference_range=(float(low), float(high))))
+
+    def _with_context(self, context: Context) -> PSMSpace:
+        """A shallow copy with another context: caches and desired tables stay shared."""
         other = object.__new__(PSMSpace)
         other.__dict__.update(self.__dict__)
-        other.context = replace(self._require_context(), reference_range=(float(low), float(high)))
+        other.context = context
         return other
 
     def _require_context(self) -> Context:

@@ -29,7 +29,6 @@ import argparse
 import csv
 import json
 import sys
-import textwrap
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -435,38 +434,11 @@ def _summarize(argv: list[str]) -> int:
         writer = csv.DictWriter(handle, fieldnames=columns)
         writer.writeheader()
         writer.writerows(rows)
-    figure = _summary_figure(rows, directory / "summary.png")
+    from psmkit.figures import sweep_figure
+
+    figure = sweep_figure(rows, directory / "summary.png")
     print(f"wrote {out} and {figure}")
     return 0
-
-
-def _summary_figure(rows: Sequence[dict[str, Any]], path: Path) -> Path:
-    """Mean AUROC (and mean reproduction RMSE where measured) of every run of a sweep."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    labels = [textwrap.shorten(row["overrides"] or row["run"], 60) for row in rows]
-    rmse_keys = sorted({k for row in rows for k in row if k.startswith("rmse_")})
-    panels = 2 if rmse_keys else 1
-    fig, axes = plt.subplots(1, panels, figsize=(5 * panels + 4, 0.35 * len(rows) + 1.8), squeeze=False)
-    y = range(len(rows))
-    axes[0, 0].barh(list(y), [row.get("mean_auroc") or 0.0 for row in rows], color="tab:blue")
-    axes[0, 0].set_xlabel("mean AUROC (correct vs erroneous)")
-    axes[0, 0].set_xlim(0.0, 1.0)
-    axes[0, 0].set_yticks(list(y), labels, fontsize=7)
-    for key in rmse_keys:
-        if panels == 2:
-            axes[0, 1].plot([row.get(key, float("nan")) for row in rows], list(y), marker="o", label=key[5:])
-    if panels == 2:
-        axes[0, 1].set_xlabel("mean reproduction RMSE [rad]")
-        axes[0, 1].set_yticks(list(y), [""] * len(rows))
-        axes[0, 1].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 PLAIN_COMMANDS: dict[str, Callable[[list[str]], int]] = {"plugins": _plugins, "summarize": _summarize}

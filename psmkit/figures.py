@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 from psmkit.demonstration import Demonstration  # noqa: E402
 from psmkit.interfaces import Evaluation, TrajectoryModel  # noqa: E402
 
-__all__ = ["reproduction_figure", "penalties_figure", "feedback_figure"]
+__all__ = ["reproduction_figure", "penalties_figure", "feedback_figure", "sweep_figure"]
 
 _STYLES = {
     "expert": {"color": "black", "lw": 2.0, "label": "expert (held-out)"},
@@ -156,6 +156,32 @@ def feedback_figure(
     text.axis("off")
     messages = evaluation.feedback[:4] or ["(no feedback: every characteristic within the therapist's spread)"]
     text.text(0.0, 1.0, "\n".join(textwrap.shorten(m, 130) for m in messages), va="top", fontsize=8, family="monospace")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def sweep_figure(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
+    """Mean AUROC, and mean reproduction RMSE per model where measured, of every job of a sweep.
+
+    ``rows`` are ``psmkit summarize`` rows: ``run``, ``overrides``, ``mean_auroc``, ``rmse_<model>``.
+    """
+    labels = [textwrap.shorten(row["overrides"] or row["run"], 60) for row in rows]
+    rmse_keys = sorted({k for row in rows for k in row if k.startswith("rmse_")})
+    panels = 2 if rmse_keys else 1
+    fig, axes = plt.subplots(1, panels, figsize=(5 * panels + 4, 0.35 * len(rows) + 1.8), squeeze=False)
+    y = list(range(len(rows)))
+    axes[0, 0].barh(y, [row.get("mean_auroc") or 0.0 for row in rows], color="tab:blue")
+    axes[0, 0].set_xlabel("mean AUROC (correct vs erroneous)")
+    axes[0, 0].set_xlim(0.0, 1.0)
+    axes[0, 0].set_yticks(y, labels, fontsize=7)
+    if rmse_keys:
+        for key in rmse_keys:
+            axes[0, 1].plot([row.get(key, float("nan")) for row in rows], y, marker="o", label=key[len("rmse_"):])
+        axes[0, 1].set_xlabel("mean reproduction RMSE [rad]")
+        axes[0, 1].set_yticks(y, [""] * len(rows))
+        axes[0, 1].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

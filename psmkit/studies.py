@@ -24,12 +24,12 @@ from typing import Any
 
 import numpy as np
 
-from psmkit.api import TrainedModel, evaluate, reproduce, train
+from psmkit.api import TrainedModel, reproduce, train
 from psmkit.demonstration import Demonstration, Trajectory
 from psmkit.errors import ConfigError, PsmkitError
 from psmkit.metrics import auroc, dtw_distance, log_summary, rmse_normalised
 from psmkit.phase import principal_axes
-from psmkit.registry import Registry
+from psmkit.registry import Registry, load_registry
 
 __all__ = ["reproduction_study", "evaluation_study", "phase_speed"]
 
@@ -186,11 +186,13 @@ def evaluation_study(
     began = time.perf_counter()
     scored[trained.evaluator.name] = trained.evaluator.score_many(graded)
     timings[trained.evaluator.name] = (time.perf_counter() - began) / max(len(graded), 1)
+    registry = registry or trained.registry or load_registry()
     for name in settings.get("baselines", []):
         if name in scored:
             continue
         began = time.perf_counter()
-        scored[name] = evaluate(trained, [*training, *graded], evaluator=name, registry=registry)[len(training):]
+        evaluator = registry.create("evaluator", name).fit(training, trained.model)
+        scored[name] = evaluator.score_many(graded)
         timings[name] = (time.perf_counter() - began) / max(len(graded), 1)
     results: dict[str, Any] = {}
     for name, evaluations in scored.items():
