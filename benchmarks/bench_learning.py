@@ -61,7 +61,7 @@ def bench_learners(exercise: str, repeats: int, registry) -> None:
 def bench_inner(exercise: str, registry, count: int = 200) -> None:
     from proxsuite import proxqp
 
-    from psmkit.fastqp import FastQP
+    from psmkit_plugins.psm import FastQP
 
     _, _, _, _, problem, setup = _problem(exercise, registry)
     rng = np.random.default_rng(0)

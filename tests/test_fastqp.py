@@ -1,4 +1,4 @@
-"""The fast re-solve path (psmkit.fastqp) against the plain CVXPY path, and its sensitivities."""
+"""The fast re-solve path (psmkit_plugins.psm.fastqp) against the plain CVXPY path, and its sensitivities."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import pytest
 import psmkit
 from psmkit.convex import WeightedQP
 from psmkit.errors import ConfigError, InfeasibleError
-from psmkit.fastqp import FastQP
 from psmkit.interfaces import LinearConstraints
+from psmkit_plugins.psm import FastQP
 
 EXERCISES = ("shoulder_press", "lateral_raise", "forward_raise", "scaption")
 

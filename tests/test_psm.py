@@ -18,8 +18,7 @@ import psmkit
 from psmkit.convex import SOLVERS
 from psmkit.errors import ConfigError, InfeasibleError
 from psmkit.phase import PhaseTransform
-from psmkit_plugins.psm import PhaseSpaceModel, PSMController, PSMPlan
-from psmkit_plugins.psm_space import PSMSpace
+from psmkit_plugins.psm import PhaseSpaceModel, PSMController, PSMPlan, PSMSpace
 from psmkit_plugins.table1 import Curvature, Direction, Discomfort, Effort, KineticEnergy
 
 EXERCISES = ("shoulder_press", "lateral_raise", "forward_raise", "scaption")

@@ -17,8 +17,7 @@ import pytest
 import psmkit
 from psmkit.errors import ConfigError
 from psmkit.phase import PhaseTransform
-from psmkit_plugins.psm import PhaseSpaceModel, PSMPlan
-from psmkit_plugins.psm_space import PSMSpace
+from psmkit_plugins.psm import PhaseSpaceModel, PSMPlan, PSMSpace
 from psmkit_plugins.table1 import Curvature, Direction, Discomfort, Effort, KineticEnergy
 
 

@@ -3,7 +3,7 @@
 Every basis is one characteristic on one segment of the phase (the model's
 effort, kinetic energy, position, direction and curvature, with the learned
 weights) or an evaluation-only family (``trunk_tilt``, ``range_of_motion``,
-``start_posture`` from :mod:`psmkit_plugins.extra_objectives`, or any
+``start_posture`` from :mod:`psmkit_plugins.grading_families`, or any
 registered objective with the same protocol). For demonstration d,
 ``J_b(d) = integral over the segment of (g_d(x) - v(x))^2 dx`` with ``g_d`` its
 characteristic and ``v`` the training demonstrations' mean (scalar bases:
@@ -87,9 +87,9 @@ import numpy as np
 import psmkit
 from psmkit.errors import ConfigError, PhaseMonotonicityError, TooFewSamplesError
 from psmkit.feedback import Finding, feedback, flagged_interval, learn_thresholds
-from psmkit_plugins.extra_objectives import phase_profile
+from psmkit_plugins.grading_families import phase_profile
 
-__all__ = ["PSMPenalty", "DEFAULT_GROUPS", "DEFAULT_FAMILIES", "register"]
+__all__ = ["PSMPenalty", "DEFAULT_GROUPS", "DEFAULT_FAMILIES"]
 
 log = logging.getLogger("psmkit.evaluators")
 
@@ -228,7 +228,7 @@ class PSMPenalty(psmkit.Evaluator):
             if not hasattr(family, "distributed"):
                 raise ConfigError(
                     f"psm_penalty: objective {name!r} is not an evaluation-only family (it lacks the "
-                    "distributed/values/value protocol of psmkit_plugins.extra_objectives)"
+                    "distributed/values/value protocol of psmkit_plugins.grading_families)"
                 )
             self.families.append(family)
 
@@ -525,7 +525,7 @@ class PSMPenalty(psmkit.Evaluator):
 
     def _ratio(self, demo: psmkit.Demonstration) -> tuple[float, dict[str, float], np.ndarray, np.ndarray]:
         """Published eq. 20 over the model-side bases: total, per group, J^e and J^m (model order)."""
-        from psmkit_plugins.psm_learning import PSMWeightProblem
+        from psmkit_plugins.psm.weights import PSMWeightProblem
 
         model = self.model
         problem = PSMWeightProblem.from_model(model, [demo])
@@ -716,8 +716,3 @@ class PSMPenalty(psmkit.Evaluator):
         evaluator.thresholds = {str(k): float(v) for k, v in meta["thresholds"].items()}
         evaluator._fitted = True
         return evaluator
-
-
-def register(registry: Any) -> None:
-    """Register the psm_penalty evaluator."""
-    registry.add_evaluator(PSMPenalty)

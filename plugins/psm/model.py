@@ -1,41 +1,9 @@
-"""Trajectory-model plugin ``psm``: the Phase Space Model.
-
-A PSM represents a motion in eigenvector coordinates ``q' = q @ V`` as a
-function of the phase ``x = q'_1``: the lateral coordinates are piecewise
-polynomials of x (``order`` coefficients per segment, C2 at interior cut
-points), the phase acceleration ``u(x)`` is piecewise linear, and the
-kinetic energy ``xdot^2(x)`` follows from it. For given basis weights, start
-and goal, the optimal PSM is one QP (see :mod:`psmkit.convex`); the
-closed-loop controller
-
-    qdd = V (qdd_hat(x) + P (q_hat(x) - q') + D (qd_hat(x) - qd'))
-
-is evaluated at the *measured* phase, so a pushed or paused arm resumes
-without re-indexing time. Once the phase reaches the goal, a critically
-damped PD on the goal pose brings the arm to rest there.
-
-Options (``conf/model/psm.yaml``)
----------------------------------
-n_cut_points : int, default 6 (5 segments)
-order : int, default 4 (cubic lateral polynomials)
-stiffness, damping : float, default 100 and 20 (P and D per axis)
-control_rate : float, default 1000 Hz
-positivity_points : int, default 40 per segment (``xdot^2 >= min_energy`` checked there)
-solver : "proxqp" (default), "osqp" or "clarabel"
-min_energy : float, default 1e-4 rad^2/s^2 (the eps of ``xdot^2 >= eps``)
-map_timing_targets : bool, default True
-    Map the expert timing targets onto each reproduction's phase range: a
-    goal short of (or past) the training range gets the same motion over a
-    shorter (longer) range in the same time, ``xdot^2 -> xdot^2 / k^2`` and
-    ``u -> u / k`` at the matching phase ``x_0 + k (x - x_start)``.
-"""
+"""The Phase Space Model: fitting, objectives, the two-stage QP plan and reproduction (see the package docstring for the options)."""
 
 from __future__ import annotations
 
-import bisect
 import time
 from collections.abc import Sequence
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -53,363 +21,16 @@ from psmkit.interfaces import (
 )
 from psmkit.objectives import segment_quadrature
 from psmkit.phase import PhaseTransform
-from psmkit_plugins.psm_learning import PSMWeightProblem
-from psmkit_plugins.psm_space import PSMSpace
+from psmkit_plugins.psm.controller import PSMController, rollout
+from psmkit_plugins.psm.plan import PSMPlan
+from psmkit_plugins.psm.rows import explain_infeasible, restrict_rows, worst_phases
+from psmkit_plugins.psm.space import PSMSpace
+from psmkit_plugins.psm.weights import PSMWeightProblem
 
-__all__ = ["PhaseSpaceModel", "PSMPlan", "PSMController", "register"]
+__all__ = ["PhaseSpaceModel", "REST_SPEED"]
 
 #: Below this phase speed [rad/s] a start counts as at rest (no direction constraint).
 REST_SPEED = 0.05
-
-
-def _stack(blocks: Sequence[LinearConstraints], n_params: int, source: str) -> LinearConstraints:
-    blocks = [b for b in blocks if b.A.shape[0]]
-    if not blocks:
-        return LinearConstraints(np.zeros((0, n_params)), np.zeros(0), np.zeros(0), [], source)
-    return LinearConstraints(
-        np.vstack([b.A for b in blocks]),
-        np.concatenate([b.lower for b in blocks]),
-        np.concatenate([b.upper for b in blocks]),
-        [label for b in blocks for label in b.labels],
-        source,
-    )
-
-
-def _restrict(block: LinearConstraints, free: np.ndarray, columns: np.ndarray, values: np.ndarray) -> LinearConstraints:
-    """``block`` over the ``free`` parameters with ``p[columns] = values`` held fixed.
-
-    Rows left without a free parameter are dropped when they hold (the fixed block
-    was solved with them) and kept, as constant rows, when they do not.
-    """
-    if not block.A.shape[0]:
-        return replace(block, A=np.zeros((0, free.size)))
-    constant = block.A[:, columns] @ values
-    A = block.A[:, free]
-    lower, upper = block.lower - constant, block.upper - constant
-    tolerance = 1e-9 * np.maximum(1.0, np.abs(constant))
-    empty = ~np.any(A != 0, axis=1)
-    holds = (lower <= tolerance) & (upper >= -tolerance)
-    keep = ~(empty & holds)
-    select = getattr(block, "select", None)
-    if select is None:
-        labels = [label for label, k in zip(block.labels, keep) if k]
-        return LinearConstraints(A[keep], lower[keep], upper[keep], labels, block.source)
-    return replace(select(keep), A=A[keep], lower=lower[keep], upper=upper[keep])
-
-
-def _worst_phases(blocks: Sequence[LinearConstraints], p: np.ndarray, fine: np.ndarray) -> np.ndarray:
-    """Phases where rows built on the ``fine`` grid fail: per block, each run of failing
-    fine-grid phases contributes six spread phases and its worst one (the cuts of a cutting-plane step)."""
-    cuts = []
-    for block in blocks:
-        if not block.A.shape[0]:
-            continue
-        value = block.A @ p
-        scale = np.maximum(1.0, np.abs(np.where(np.isfinite(block.upper), block.upper, block.lower)))
-        excess = np.maximum(value - block.upper, block.lower - value) / scale
-        bad = np.flatnonzero(excess > 1e-6)
-        if not bad.size:
-            continue
-        worst = np.zeros(fine.size)
-        for row in bad:
-            label = block.labels[row]
-            if "x=" not in label:
-                continue
-            shown = float(label.rsplit("x=", 1)[1].split()[0])
-            k = int(np.argmin(np.abs(fine - shown)))
-            worst[k] = max(worst[k], excess[row])
-        index = np.flatnonzero(worst > 0)
-        if not index.size:
-            continue
-        runs = np.split(index, np.flatnonzero(np.diff(index) > 1) + 1)
-        for run in runs:
-            spread = run[np.linspace(0, run.size - 1, min(run.size, 6)).round().astype(int)]
-            cuts += [*fine[spread], fine[run[np.argmax(worst[run])]]]
-    return np.unique(np.array(cuts))
-
-
-def _explain_infeasible(
-    hard: Sequence[LinearConstraints], soft: Sequence[LinearConstraints], n_params: int, error: InfeasibleError
-) -> InfeasibleError:
-    """An :class:`InfeasibleError` that says which constraint-set rows cannot hold.
-
-    Solves the elastic LP ``min sum s`` with every constraint-set row relaxed by
-    ``s >= 0`` (scaled by its bound) and the structural rows kept hard; the rows
-    left with slack are described by their block's ``describe(rows, excess)``
-    (e.g. ``robot_limits``: joint, limit and part of the movement) or by their labels.
-    """
-    import cvxpy as cp
-
-    p = cp.Variable(n_params)
-    rows: list = []
-    for block in hard:
-        if not block.A.shape[0]:
-            continue
-        eq = block.lower == block.upper
-        if eq.any():
-            rows.append(block.A[eq] @ p == block.lower[eq])
-        up, low = ~eq & np.isfinite(block.upper), ~eq & np.isfinite(block.lower)
-        if up.any():
-            rows.append(block.A[up] @ p <= block.upper[up])
-        if low.any():
-            rows.append(block.A[low] @ p >= block.lower[low])
-    slacks, objective = [], 0
-    for block in soft:
-        m = block.A.shape[0]
-        if not m:
-            slacks.append(None)
-            continue
-        s = cp.Variable(m, nonneg=True)
-        scale = np.maximum(1.0, np.abs(np.where(np.isfinite(block.upper), block.upper, block.lower)))
-        up, low = np.isfinite(block.upper), np.isfinite(block.lower)
-        if up.any():
-            rows.append(block.A[up] @ p <= block.upper[up] + cp.multiply(scale[up], s[up]))
-        if low.any():
-            rows.append(block.A[low] @ p >= block.lower[low] - cp.multiply(scale[low], s[low]))
-        slacks.append((s, scale))
-        objective = objective + cp.sum(s)
-    problem = cp.Problem(cp.Minimize(objective), rows)
-    try:
-        problem.solve(solver="CLARABEL")
-    except cp.error.SolverError:
-        return error
-    if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-        return InfeasibleError(f"{error}; the structural constraints (start, goal, continuity, xdot^2 > 0) alone cannot hold")
-    parts = []
-    for block, entry in zip(soft, slacks):
-        if entry is None:
-            continue
-        s, scale = entry
-        excess = np.asarray(s.value, dtype=float) * scale
-        bad = np.flatnonzero(excess > 1e-7 * scale)
-        if not bad.size:
-            continue
-        describe = getattr(block, "describe", None)
-        if describe is not None:
-            parts.append(describe(bad, excess[bad]))
-        else:
-            worst = bad[np.argsort(-excess[bad])][:3]
-            parts.append(f"{block.source}: " + "; ".join(block.labels[r] for r in worst))
-    if not parts:
-        return error
-    return InfeasibleError(f"{error}. " + " ".join(parts))
-
-
-class PSMPlan:
-    """The optimal PSM for one context, evaluated at any phase.
-
-    Attributes
-    ----------
-    p : (P,) parameters. x_start, x_goal : phase range. knots : (S + 1,) u at the cut points.
-    coefficients : (n - 1, S, order) lateral polynomial coefficients.
-    """
-
-    def __init__(self, space: PSMSpace, p: np.ndarray, info: dict[str, Any]) -> None:
-        context = space.context
-        assert context is not None
-        self.space = space
-        self.p = p
-        self.info = info
-        self.x_start = context.x_start
-        self.x_goal = context.x_goal
-        self.energy_start = context.energy_start
-        self.cut_points = space.cut_points
-        self.widths = np.diff(self.cut_points)
-        self.knots = p[: space.n_timing]
-        self.coefficients = p[space.n_timing :].reshape(space.n_lateral, space.n_segments, space.order)
-        self._cuts = list(self.cut_points[1:-1])
-        segment_integrals = 0.5 * self.widths * (self.knots[:-1] + self.knots[1:])
-        self._U_cut = np.concatenate([[0.0], np.cumsum(segment_integrals)])
-        self._U_start = self._integral(self.x_start)
-        self.V = space.transform.V
-
-    def _segment(self, x: float) -> tuple[int, float]:
-        j = bisect.bisect_right(self._cuts, x)
-        return j, (x - self.cut_points[j]) / self.widths[j]
-
-    def _integral(self, x: float) -> float:
-        j, tau = self._segment(x)
-        u0, u1 = self.knots[j], self.knots[j + 1]
-        return float(self._U_cut[j] + self.widths[j] * (u0 * tau + 0.5 * (u1 - u0) * tau * tau))
-
-    def effort(self, x: float) -> float:
-        """Planned phase acceleration u(x) [rad/s^2]."""
-        j, tau = self._segment(x)
-        return float((1 - tau) * self.knots[j] + tau * self.knots[j + 1])
-
-    def energy(self, x: float) -> float:
-        """Planned ``xdot^2`` at phase x [rad^2/s^2]."""
-        return self.energy_start + 2.0 * (self._integral(x) - self._U_start)
-
-    def lateral(self, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Lateral positions, directions and curvatures at x, each shape (n - 1,)."""
-        j, tau = self._segment(x)
-        coeffs = self.coefficients[:, j, :]
-        order = coeffs.shape[1]
-        powers = tau ** np.arange(order)
-        d = np.arange(order)
-        value = coeffs @ powers
-        slope = coeffs[:, 1:] @ (d[1:] * powers[:-1]) / self.widths[j]
-        bend = coeffs[:, 2:] @ (d[2:] * (d[2:] - 1) * powers[:-2]) / self.widths[j] ** 2 if order > 2 else np.zeros(len(value))
-        return value, slope, bend
-
-    def reference(self, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Planned position, velocity and acceleration in phase coordinates at phase x, each (n,)."""
-        energy = max(self.energy(x), 0.0)
-        speed = np.sqrt(energy)
-        u = self.effort(x)
-        value, slope, bend = self.lateral(x)
-        position = np.concatenate([[x], value])
-        velocity = np.concatenate([[speed], slope * speed])
-        acceleration = np.concatenate([[u], bend * energy + slope * u])
-        return position, velocity, acceleration
-
-    def path(self, x: np.ndarray) -> np.ndarray:
-        """Joint positions along the planned path at phases x, shape (len(x), n)."""
-        phase = np.array([np.concatenate([[xi], self.lateral(float(xi))[0]]) for xi in x])
-        return self.space.transform.from_phase(phase)
-
-    def joint_path(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Joint positions and their first and second phase derivatives at phases x.
-
-        Returns ``q``, ``dq/dx`` and ``d2q/dx2``, each shape (len(x), n); along the
-        plan ``qd = dq/dx xdot`` and ``qdd = d2q/dx2 xdot^2 + dq/dx u``.
-        """
-        x = np.atleast_1d(np.asarray(x, dtype=float))
-        n = self.V.shape[0]
-        phase, slope, bend = np.zeros((x.size, n)), np.zeros((x.size, n)), np.zeros((x.size, n))
-        phase[:, 0], slope[:, 0] = x, 1.0
-        for k, xi in enumerate(x):
-            phase[k, 1:], slope[k, 1:], bend[k, 1:] = self.lateral(float(xi))
-        return phase @ self.V.T, slope @ self.V.T, bend @ self.V.T
-
-    def timing(self, points: int = 2000) -> tuple[np.ndarray, np.ndarray]:
-        """Planned time as a function of phase: ``(x, t)``, each shape (points,).
-
-        ``t = integral dx / xdot`` with ``2 dx / (sqrt(E_k) + sqrt(E_{k+1}))``,
-        exact for piecewise-linear E and finite at rest.
-        """
-        x = np.linspace(self.x_start, self.x_goal, points)
-        speed = np.sqrt(np.maximum([self.energy(float(xi)) for xi in x], 0.0))
-        steps = 2.0 * np.diff(x) / np.maximum(speed[:-1] + speed[1:], 1e-12)
-        return x, np.concatenate([[0.0], np.cumsum(steps)])
-
-    @property
-    def duration(self) -> float:
-        """Planned duration [s] from start to goal phase."""
-        return float(self.timing()[1][-1])
-
-    @property
-    def goal_pose(self) -> np.ndarray:
-        """The planned pose at the goal phase, shape (n,)."""
-        return self.path(np.array([self.x_goal]))[0]
-
-
-class PSMController:
-    """The closed-loop, time-invariant PSM control law ``(q, qd) -> qdd``.
-
-    Parameters
-    ----------
-    plan : PSMPlan
-    stiffness, damping : float
-        P and D of the phase-indexed feedback, per axis [1/s^2], [1/s].
-    goal : array, shape (n,), optional
-        Pose the terminal law holds once the phase reaches the goal (default: the plan's end pose).
-    terminal_stiffness : float, optional
-        Stiffness of the critically damped terminal PD (default 4x ``stiffness``).
-    terminal_limits : dict, optional
-        ``{"velocity": (n,), "acceleration": (n,)}`` joint bounds [rad/s, rad/s^2]
-        the terminal law keeps to (default: ``plan.info["terminal_limits"]``,
-        set by constraint sets such as ``robot_limits``). With them the PD
-        becomes a cascade ``qdd = clip(D (clip(P/D e, +-v) - qd), +-a)``, the
-        same law wherever neither bound is reached.
-    """
-
-    def __init__(
-        self,
-        plan: PSMPlan,
-        stiffness: float,
-        damping: float,
-        goal: np.ndarray | None = None,
-        terminal_stiffness: float | None = None,
-        terminal_limits: dict[str, np.ndarray] | None = None,
-    ) -> None:
-        self.plan = plan
-        self.stiffness = float(stiffness)
-        self.damping = float(damping)
-        self.goal = plan.goal_pose if goal is None else np.asarray(goal, dtype=float)
-        self.terminal_stiffness = 4.0 * self.stiffness if terminal_stiffness is None else float(terminal_stiffness)
-        self.terminal_damping = 2.0 * np.sqrt(self.terminal_stiffness)  # critically damped: no overshoot
-        self.V = plan.V
-        self.terminal = False
-        # Ending at rest, the phase feedback stalls where D sqrt(xdot^2(x)) balances the braking
-        # feedforward u_F: |u_F| / (2 D^2) short of the goal. Hand over to the terminal law
-        # before that point (twice the distance), so the goal is always reached.
-        u_goal = plan.effort(plan.x_goal)
-        at_rest = plan.energy(plan.x_goal) < 1e-9
-        self.handover_phase = plan.x_goal - (max(-u_goal, 0.0) / self.damping**2 if at_rest else 0.0)
-        limits = plan.info.get("terminal_limits") if terminal_limits is None else terminal_limits
-        self.terminal_velocity = None if limits is None else np.asarray(limits["velocity"], dtype=float)
-        self.terminal_acceleration = None if limits is None else np.asarray(limits["acceleration"], dtype=float)
-
-    def __call__(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        q_phase = q @ self.V
-        qd_phase = qd @ self.V
-        x = float(q_phase[0])
-        if self.terminal or x >= self.handover_phase:
-            self.terminal = True
-            if self.terminal_velocity is None:
-                return self.terminal_stiffness * (self.goal - q) - self.terminal_damping * qd
-            gain = self.terminal_stiffness / self.terminal_damping
-            target = np.clip(gain * (self.goal - q), -self.terminal_velocity, self.terminal_velocity)
-            command = self.terminal_damping * (target - qd)
-            return np.clip(command, -self.terminal_acceleration, self.terminal_acceleration)
-        position, velocity, acceleration = self.plan.reference(max(x, self.plan.x_start))
-        position[0] = x
-        command = acceleration + self.stiffness * (position - q_phase) + self.damping * (velocity - qd_phase)
-        return self.V @ command
-
-
-def rollout(
-    controller: PSMController,
-    q0: np.ndarray,
-    qd0: np.ndarray,
-    control_rate: float,
-    max_time: float,
-    settle_tolerance: float = 1e-4,
-    rest_speed: float = 1e-2,
-    push: tuple[float, np.ndarray] | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    """Run the controller on a double integrator with zero-order hold at ``control_rate``.
-
-    The plant update ``q += qd dt + qdd dt^2 / 2, qd += qdd dt`` is exact for a
-    held acceleration. Stops once the terminal law holds the goal within
-    ``settle_tolerance`` rad with every joint slower than ``rest_speed`` rad/s, or at ``max_time``.
-    ``push = (time, velocity change)`` applies an impulse, for disturbance tests.
-
-    Returns t (T,), q, qd, qdd (T, n) and whether the arm settled at the goal.
-    """
-    dt = 1.0 / control_rate
-    steps = int(np.ceil(max_time * control_rate))
-    q = np.array(q0, dtype=float)
-    qd = np.array(qd0, dtype=float)
-    ts, qs, qds, qdds = [], [], [], []
-    push_step = None if push is None else int(round(push[0] * control_rate))
-    settled = False
-    for k in range(steps + 1):
-        if k == push_step:
-            qd = qd + push[1]
-        qdd = controller(q, qd)
-        ts.append(k * dt)
-        qs.append(q.copy())
-        qds.append(qd.copy())
-        qdds.append(qdd)
-        if controller.terminal and np.max(np.abs(controller.goal - q)) < settle_tolerance and np.max(np.abs(qd)) < rest_speed:
-            settled = True
-            break
-        q = q + qd * dt + 0.5 * qdd * dt * dt
-        qd = qd + qdd * dt
-    return np.array(ts), np.array(qs), np.array(qds), np.array(qdds), settled
 
 
 class PhaseSpaceModel(TrajectoryModel):
@@ -733,7 +354,7 @@ class PhaseSpaceModel(TrajectoryModel):
         over the others only (the timing stage: 6 variables for 5 segments).
         Sets that need the path (many rows per phase: joints x limits) get rows only
         at phases where the fine-grid check found them violated (a few per failing
-        run, see :func:`_worst_phases`): a cutting-plane scheme, exact for these
+        run, see :func:`worst_phases`): a cutting-plane scheme, exact for these
         convex rows, that keeps the QP small when few limits bind.
         Returns the full parameter vector, the QP solution and the rows used.
         """
@@ -761,12 +382,12 @@ class PhaseSpaceModel(TrajectoryModel):
                 c.build(bound, {**context, "grid": lazy if getattr(c, "needs_path", False) else grid})
                 for c in constraints
             ]
-            blocks = sets if fixed is None else [_restrict(b, free, *fixed) for b in sets]
+            blocks = sets if fixed is None else [restrict_rows(b, free, *fixed) for b in sets]
             qp = WeightedQP(terms, blocks, free.size, self.options["solver"], context_text)
             try:
                 solution = qp.solve(weights)
             except InfeasibleError as error:
-                raise _explain_infeasible(blocks[:1], blocks[1:], free.size, error) from error
+                raise explain_infeasible(blocks[:1], blocks[1:], free.size, error) from error
             p = solution.p if fixed is None else np.zeros(P)
             if fixed is not None:
                 p[free] = solution.p
@@ -774,7 +395,7 @@ class PhaseSpaceModel(TrajectoryModel):
             fine = self.phase_grid(bound, self.options["verify_points"])
             plain = [c for c in constraints if not getattr(c, "needs_path", False)]
             violated = self._violations(bound, p, fine, *states, plain, context)
-            cuts = _worst_phases(
+            cuts = worst_phases(
                 [c.build(bound, {**context, "grid": fine}) for c in constraints if getattr(c, "needs_path", False)], p, fine
             )
             if violated.size == 0 and cuts.size == 0:
@@ -895,7 +516,3 @@ class PhaseSpaceModel(TrajectoryModel):
             model.space.set_desired(arrays["desired_grid"], tables, meta.get("timing_bases", []))
         return model
 
-
-def register(registry: Any) -> None:
-    """Register the psm model."""
-    registry.add_model(PhaseSpaceModel)

@@ -6,7 +6,7 @@ the inner problem (the optimal PSM from a demonstration's own start over its
 own phase range, final state free), built once per demonstration and re-solved
 as the weights change.
 
-The inner QP is solved on the fast path by default (:class:`psmkit.fastqp.FastQP`:
+The inner QP is solved on the fast path by default (:class:`psmkit_plugins.psm.fastqp.FastQP`:
 the lateral blocks by one KKT solve each, the timing block by ProxQP warm
 re-solves); ``fast=False`` uses the CVXPY model (:class:`psmkit.convex.WeightedQP`)
 with the model's configured solver. Beyond the protocol it offers what the
@@ -24,12 +24,12 @@ import numpy as np
 from psmkit.convex import WeightedQP
 from psmkit.demonstration import Demonstration
 from psmkit.errors import ConfigError
-from psmkit.fastqp import FastQP
 from psmkit.interfaces import Basis, BasisObjective, CharacteristicSpace
 from psmkit.objectives import segment_quadrature
+from psmkit_plugins.psm.fastqp import FastQP
 
 if TYPE_CHECKING:
-    from psmkit_plugins.psm import PhaseSpaceModel
+    from psmkit_plugins.psm.model import PhaseSpaceModel
 
 __all__ = ["PSMWeightProblem", "basis_expert_value"]
 

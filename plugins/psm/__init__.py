@@ -1,0 +1,73 @@
+"""The Phase Space Model: fitting, objectives, the two-stage QP plan and reproduction.
+
+A PSM represents a motion in eigenvector coordinates ``q' = q @ V`` as a
+function of the phase ``x = q'_1``: the lateral coordinates are piecewise
+polynomials of x (``order`` coefficients per segment, C2 at interior cut
+points), the phase acceleration ``u(x)`` is piecewise linear, and the
+kinetic energy ``xdot^2(x)`` follows from it. For given basis weights, start
+and goal, the optimal PSM is one QP (see :mod:`psmkit.convex`); the
+closed-loop controller
+
+    qdd = V (qdd_hat(x) + P (q_hat(x) - q') + D (qd_hat(x) - qd'))
+
+is evaluated at the *measured* phase, so a pushed or paused arm resumes
+without re-indexing time. Once the phase reaches the goal, a critically
+damped PD on the goal pose brings the arm to rest there.
+
+Options (``conf/model/psm.yaml``)
+---------------------------------
+n_cut_points : int, default 6 (5 segments)
+order : int, default 4 (cubic lateral polynomials)
+stiffness, damping : float, default 100 and 20 (P and D per axis)
+control_rate : float, default 1000 Hz
+positivity_points : int, default 40 per segment (``xdot^2 >= min_energy`` checked there)
+solver : "proxqp" (default), "osqp" or "clarabel"
+min_energy : float, default 1e-4 rad^2/s^2 (the eps of ``xdot^2 >= eps``)
+map_timing_targets : bool, default True
+    Map the expert timing targets onto each reproduction's phase range: a
+    goal short of (or past) the training range gets the same motion over a
+    shorter (longer) range in the same time, ``xdot^2 -> xdot^2 / k^2`` and
+    ``u -> u / k`` at the matching phase ``x_0 + k (x - x_start)``.
+
+Modules, one job each
+---------------------
+``space``       the parameter layout and the characteristics as linear maps
+``expert``      a demonstration's characteristics as smooth functions of its phase
+``model``       :class:`PhaseSpaceModel`: fitting, objectives, the two-stage QP plan, reproduction
+``rows``        constraint rows of the QPs: fixing a block, locating and explaining violations
+``plan``        :class:`PSMPlan`, the optimal PSM of one context
+``controller``  :class:`PSMController` and :func:`rollout`
+``weights``     :class:`PSMWeightProblem`, the inverse-optimal-control problem
+``fastqp``      :class:`FastQP`, the inner QP re-solved without CVXPY
+``penalty``     the evaluator ``psm_penalty``
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from psmkit_plugins.psm.controller import PSMController, rollout
+from psmkit_plugins.psm.fastqp import FastQP
+from psmkit_plugins.psm.model import PhaseSpaceModel
+from psmkit_plugins.psm.penalty import PSMPenalty
+from psmkit_plugins.psm.plan import PSMPlan
+from psmkit_plugins.psm.space import PSMSpace
+from psmkit_plugins.psm.weights import PSMWeightProblem
+
+__all__ = [
+    "PhaseSpaceModel",
+    "PSMPlan",
+    "PSMController",
+    "rollout",
+    "PSMSpace",
+    "PSMWeightProblem",
+    "FastQP",
+    "PSMPenalty",
+    "register",
+]
+
+
+def register(registry: Any) -> None:
+    """Register the psm model and its evaluator ``psm_penalty``."""
+    registry.add_model(PhaseSpaceModel)
+    registry.add_evaluator(PSMPenalty)
