@@ -194,13 +194,10 @@ class DMPModel(psmkit.TrajectoryModel):
 
     name: ClassVar[str] = "dmp"
 
-    #: Constraint-set names this model can honour, and the method that does it. Each
-    #: handler takes ``(constraint, trajectory)`` and returns the factor by which the
-    #: canonical system must be slowed (>= 1) for the rollout to respect the set, or
-    #: raises InfeasibleError. Joint-space limits (robot_limits) plug in the same way.
-    CONSTRAINT_HANDLERS: ClassVar[dict[str, str]] = {
-        "phase_velocity_limit": "_stretch_for_phase_velocity"
-    }
+    #: A DMP honours a constraint set by slowing its canonical system uniformly until
+    #: the rollout's phase speed stays under the set's ``max_phase_speed()``.
+    constraint_support: ClassVar[frozenset[str]] = frozenset({"phase_speed"})
+    default_evaluator: ClassVar[str | None] = "dtw"
 
     def __init__(
         self,
@@ -276,6 +273,7 @@ class DMPModel(psmkit.TrajectoryModel):
         self._fitted = False
 
     # ------------------------------------------------------------------ options and basis
+    @property
     def options(self) -> dict[str, Any]:
         """The constructor options, as in the config file."""
         return {
@@ -527,10 +525,10 @@ class DMPModel(psmkit.TrajectoryModel):
         start, goal : arrays, shape (n,) [rad]
         start_velocity : array, shape (n,) [rad/s], optional (default at rest)
         goal_velocity : must be None or zero: a discrete DMP ends at rest.
-        constraints : constraint sets (objects with ``name``); only ``phase_velocity_limit``
-            (attribute ``v_max`` [rad/s]) is supported: the canonical system is slowed
-            uniformly (``tau`` multiplied by ``info["time_scaling"]``) until
-            ``|qd @ v1| <= v_max`` along the whole rollout.
+        constraints : constraint sets honoured the ``phase_speed`` way (e.g.
+            ``phase_velocity_limit``): the canonical system is slowed uniformly (``tau``
+            multiplied by ``info["time_scaling"]``) until ``|qd @ v1| <= max_phase_speed()``
+            along the whole rollout; any other set is refused.
 
         Returns
         -------
@@ -548,15 +546,8 @@ class DMPModel(psmkit.TrajectoryModel):
                 "dmp: a discrete DMP ends at rest, so goal_velocity must be None or zero; "
                 "use a model with final-velocity support (e.g. psm) for a moving goal"
             )
-        handlers = []
-        for constraint in constraints:
-            name = getattr(constraint, "name", None)
-            if name not in self.CONSTRAINT_HANDLERS:
-                raise ConfigError(
-                    f"dmp: constraint set {name!r} is not supported; the dmp model supports only "
-                    f"{', '.join(self.CONSTRAINT_HANDLERS)} (it slows the canonical system uniformly)"
-                )
-            handlers.append((constraint, getattr(self, self.CONSTRAINT_HANDLERS[name])))
+        psmkit.check_constraint_support(self, constraints)
+        handlers = [(c, self._stretch_for_phase_velocity) for c in constraints]
         base_tau = self.reproduction_tau
         scaling = 1.0
         trajectory = self._rollout(start, goal, velocity, base_tau)
@@ -583,7 +574,7 @@ class DMPModel(psmkit.TrajectoryModel):
         info = trajectory.info
         info["time_scaling"] = float(scaling)
         info["phase_speed_peak"] = float(np.max(np.abs(xdot)))
-        info["constraints"] = [getattr(c, "name", "") for c in constraints]
+        info["constraints"] = [c.name for c in constraints]
         if scaling > 1.0:
             info["note"] = (
                 f"canonical system slowed uniformly by {scaling:.4g} (tau {base_tau:.4g} s -> "
@@ -594,18 +585,18 @@ class DMPModel(psmkit.TrajectoryModel):
         return trajectory
 
     def _stretch_for_phase_velocity(self, constraint: Any, trajectory: Trajectory) -> float:
-        """Slowing factor so that ``|qd @ v1| <= v_max``; velocities scale by 1 / factor."""
-        v_max = getattr(constraint, "v_max", None)
+        """Slowing factor so that ``|qd @ v1| <= max_phase_speed()``; velocities scale by 1 / factor."""
+        v_max = constraint.max_phase_speed()
         if v_max is None or not np.isfinite(float(v_max)) or float(v_max) <= 0:
             raise ConfigError(
-                f"dmp: constraint set phase_velocity_limit needs a positive v_max [rad/s], got {v_max!r}"
+                f"dmp: constraint set {constraint.name!r} needs a positive max_phase_speed() [rad/s], got {v_max!r}"
             )
         v_max = float(v_max)
         xdot = np.abs(trajectory.qd @ self.phase_axis_)
         if xdot[0] > v_max:
             raise InfeasibleError(
                 f"dmp: the start velocity already has phase speed {xdot[0]:.4g} rad/s > v_max = "
-                f"{v_max:.4g} rad/s (phase_velocity_limit); slowing the canonical system cannot fix it"
+                f"{v_max:.4g} rad/s ({constraint.name}); slowing the canonical system cannot fix it"
             )
         return float(np.max(xdot) / v_max)
 
@@ -637,7 +628,7 @@ class DMPModel(psmkit.TrajectoryModel):
         }
         meta = {
             "data_version": DATA_VERSION,
-            "options": self.options(),
+            "options": self.options,
             "joint_names": list(self.joint_names),
         }
         return {k: np.array(v, dtype=float) for k, v in arrays.items()}, meta

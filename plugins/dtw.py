@@ -104,6 +104,7 @@ class DTWEvaluator(psmkit.Evaluator):
         self.scale_: np.ndarray | None = None
         self.references_: list[np.ndarray] = []
 
+    @property
     def options(self) -> dict[str, Any]:
         """The constructor options, as in the config file."""
         return {
@@ -202,7 +203,7 @@ class DTWEvaluator(psmkit.Evaluator):
         arrays.update({f"reference_{i}": ref for i, ref in enumerate(self.references_)})
         meta = {
             "data_version": DATA_VERSION,
-            "options": self.options(),
+            "options": self.options,
             "joint_names": list(self.joint_names),
             "n_references": len(self.references_),
         }

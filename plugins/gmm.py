@@ -331,10 +331,10 @@ class GMMModel(psmkit.TrajectoryModel):
 
     name: ClassVar[str] = "gmm"
 
-    #: Constraint-set names this model can honour, and the method that does it.
-    CONSTRAINT_HANDLERS: ClassVar[dict[str, str]] = {
-        "phase_velocity_limit": "_reproduce_phase_velocity_limited"
-    }
+    #: The GMM honours a constraint set by a QP that stays closest to its GMR mean while
+    #: keeping the phase speed under the set's ``max_phase_speed()``.
+    constraint_support: ClassVar[frozenset[str]] = frozenset({"phase_speed"})
+    default_evaluator: ClassVar[str | None] = "gmm_likelihood"
 
     def __init__(
         self,
@@ -390,6 +390,7 @@ class GMMModel(psmkit.TrajectoryModel):
         self.qp_solver = str(qp_solver)
         self.gmr: TimeGMR | None = None
 
+    @property
     def options(self) -> dict[str, Any]:
         """The constructor options, as in the config file."""
         return {
@@ -526,15 +527,8 @@ class GMMModel(psmkit.TrajectoryModel):
             "start_velocity", start_velocity, np.zeros(self.n_joints)
         )
         goal_velocity = self._check_state("goal_velocity", goal_velocity, np.zeros(self.n_joints))
-        limits = []
-        for constraint in constraints:
-            name = getattr(constraint, "name", None)
-            if name not in self.CONSTRAINT_HANDLERS:
-                raise ConfigError(
-                    f"gmm: constraint set {name!r} is not supported; the gmm model supports only "
-                    f"{', '.join(self.CONSTRAINT_HANDLERS)}"
-                )
-            limits.append(constraint)
+        psmkit.check_constraint_support(self, constraints)
+        limits = list(constraints)
         duration = float(np.mean(self.durations_))
         t, s = self._grid(duration)
         q, covariance = self._adapted_mean(s, duration, start, goal, start_velocity, goal_velocity)
@@ -543,7 +537,7 @@ class GMMModel(psmkit.TrajectoryModel):
             "n_components": gmr.n_components,
             "time_scaling": 1.0,
             "mean_deviation": 0.0,
-            "constraints": [getattr(c, "name", "") for c in constraints],
+            "constraints": [c.name for c in constraints],
         }
         trajectory = self._trajectory(t, s, q, covariance, info)
         if limits:
@@ -578,14 +572,14 @@ class GMMModel(psmkit.TrajectoryModel):
 
     @staticmethod
     def _v_max(constraint: Any) -> float:
-        v_max = getattr(constraint, "v_max", None)
+        v_max = constraint.max_phase_speed()
         try:
             value = float(v_max)
         except (TypeError, ValueError):
             value = float("nan")
         if not np.isfinite(value) or value <= 0:
             raise ConfigError(
-                f"gmm: constraint set phase_velocity_limit needs a positive v_max [rad/s], got {v_max!r}"
+                f"gmm: constraint set {constraint.name!r} needs a positive max_phase_speed() [rad/s], got {v_max!r}"
             )
         return value
 
@@ -741,7 +735,7 @@ class GMMModel(psmkit.TrajectoryModel):
         }
         meta = {
             "data_version": DATA_VERSION,
-            "options": self.options(),
+            "options": self.options,
             "joint_names": list(self.joint_names),
             "selection": {
                 "n_components": self.selection_["n_components"],
@@ -838,6 +832,7 @@ class GMMLikelihoodEvaluator(psmkit.Evaluator):
         self.joint_names: tuple[str, ...] = ()
         self.source = ""
 
+    @property
     def options(self) -> dict[str, Any]:
         """The constructor options, as in the config file."""
         return {
@@ -864,7 +859,7 @@ class GMMLikelihoodEvaluator(psmkit.Evaluator):
             self.gmr = model.gmr
             self.source = "gmm model"
             return self
-        options = {k: v for k, v in self.options().items() if k != "metric"}
+        options = {k: v for k, v in self.options.items() if k != "metric"}
         mixture, _ = fit_time_gmm(demos, **options)
         self.gmr = TimeGMR(mixture.weights_, mixture.means_, mixture.covariances_)
         self.source = "own fit"
@@ -922,7 +917,7 @@ class GMMLikelihoodEvaluator(psmkit.Evaluator):
             raise ConfigError("the gmm_likelihood evaluator is not fitted yet; nothing to save")
         meta = {
             "data_version": DATA_VERSION,
-            "options": self.options(),
+            "options": self.options,
             "joint_names": list(self.joint_names),
             "source": self.source,
         }

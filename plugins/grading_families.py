@@ -30,20 +30,11 @@ Desired values are ``"expert"`` (the training mean, the default) or
 are left out with a warning (``missing_signals`` names them), never
 silently.
 
-The protocol ``psm_penalty`` uses beyond :class:`psmkit.BasisObjective`
----------------------------------------------------------------------
-``distributed`` (class attribute)
-    True: the characteristic is a function of the phase, one basis per
-    segment, evaluated by ``values(basis, space, demo, x)``. False: a number
-    per basis, ``value(basis, space, demo)``.
-``requires`` (class attribute)
-    Names of the ``demo.signals`` the family needs.
-``missing_signals(demo)``
-    Those of them the demonstration lacks.
-
-Evaluating a demonstration needs each sample's phase; these families read it
-from a characteristic space with a phase transform (``space.transform.profile``,
-as the psm's has) and raise :class:`psmkit.ConfigError` otherwise.
+These families use only the declared :class:`psmkit.BasisObjective` contract:
+``distributed`` families give ``values(basis, space, demo, x)`` along the
+phase, scalar ones ``value(basis, space, demo)``; ``requires`` names the
+signals they need. They read each sample's phase from
+``space.profile(demo)`` (:meth:`psmkit.CharacteristicSpace.profile`).
 """
 
 from __future__ import annotations
@@ -63,36 +54,6 @@ __all__ = ["EvaluationObjective", "TrunkTilt", "SpeedProfile", "AccelerationProf
 
 log = logging.getLogger("psmkit.objectives")
 
-#: Gauss-Legendre nodes per integration interval.
-_NODES, _WEIGHTS = np.polynomial.legendre.leggauss(8)
-
-
-_PROFILES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def phase_profile(space: psmkit.CharacteristicSpace, demo: psmkit.Demonstration) -> Any:
-    """The demonstration's samples in phase coordinates (``space.transform.profile``), cached per
-    demonstration and transform."""
-    own = getattr(space, "profile", None)
-    if callable(own):  # the space caches its profiles (the psm's does)
-        return own(demo)
-    transform = getattr(space, "transform", None)
-    if transform is None or not hasattr(transform, "profile"):
-        raise ConfigError(
-            f"this family needs a characteristic space with a phase transform (space.transform.profile, "
-            f"as the psm's has); {type(space).__name__} has none"
-        )
-    cached = _PROFILES.get(demo)
-    if cached is not None and cached[0] is transform:
-        return cached[1]
-    profile = transform.profile(demo, strict=False)
-    _PROFILES[demo] = (transform, profile)
-    return profile
-
-
-_profile = phase_profile
-
-
 class EvaluationObjective(psmkit.BasisObjective):
     """Base of the evaluation-only families: characteristics computed from the demonstration.
 
@@ -102,8 +63,7 @@ class EvaluationObjective(psmkit.BasisObjective):
         The training mean (default) or zero.
     """
 
-    distributed: ClassVar[bool] = True
-    requires: ClassVar[tuple[str, ...]] = ()
+    model_side: ClassVar[bool] = False
 
     def __init__(self, desired: str = "expert") -> None:
         if desired not in ("expert", "zero"):
@@ -112,13 +72,14 @@ class EvaluationObjective(psmkit.BasisObjective):
         self._space: psmkit.CharacteristicSpace | None = None
         self._training: list[psmkit.Demonstration] = []
 
+    @property
+    def desires_expert_mean(self) -> bool:
+        return isinstance(self.desired, str) and self.desired == "expert"
+
+    @property
     def options(self) -> dict[str, Any]:
         """The options that rebuild this family."""
         return {"desired": self.desired}
-
-    def missing_signals(self, demo: psmkit.Demonstration) -> list[str]:
-        """Signals this family needs that ``demo`` lacks."""
-        return [s for s in self.requires if s not in demo.signals]
 
     def _bases(self, space: psmkit.CharacteristicSpace) -> list[psmkit.Basis]:
         return [
@@ -140,16 +101,6 @@ class EvaluationObjective(psmkit.BasisObjective):
         self._training = list(demos)
         return self._bases(space)
 
-    def values(
-        self, basis: psmkit.Basis, space: psmkit.CharacteristicSpace, demo: psmkit.Demonstration, x: np.ndarray
-    ) -> np.ndarray:
-        """The characteristic of ``demo`` at phases ``x`` (distributed families), shape (len(x),)."""
-        raise NotImplementedError
-
-    def value(self, basis: psmkit.Basis, space: psmkit.CharacteristicSpace, demo: psmkit.Demonstration) -> float:
-        """The characteristic of ``demo`` for one basis (scalar families)."""
-        raise NotImplementedError
-
     def desired_values(self, basis: psmkit.Basis, x: np.ndarray) -> np.ndarray:
         x = np.atleast_1d(np.asarray(x, dtype=float))
         if self.desired == "zero" or not self._training:
@@ -163,26 +114,6 @@ class EvaluationObjective(psmkit.BasisObjective):
         if self._space is None:
             raise ConfigError(f"objective {self.name!r} is used before fit()")
         return self._space
-
-    def expert_value(
-        self,
-        basis: psmkit.Basis,
-        space: psmkit.CharacteristicSpace,
-        demo: psmkit.Demonstration,
-        domain: tuple[float, float] | None = None,
-    ) -> float:
-        missing = self.missing_signals(demo)
-        if missing:
-            raise ConfigError(f"demonstration {demo.name!r} lacks the signal(s) {missing} that {self.name!r} needs")
-        if not self.distributed:
-            return float((self.value(basis, space, demo) - self.desired_values(basis, np.zeros(1))[0]) ** 2)
-        low, high = space.segment_domain(basis.segment, demo=demo, domain=domain)
-        if high <= low:
-            return 0.0
-        half = 0.5 * (high - low)
-        nodes = low + half * (_NODES + 1.0)
-        residual = self.values(basis, space, demo, nodes) - self.desired_values(basis, nodes)
-        return float(half * _WEIGHTS @ residual**2)
 
 
 class TrunkTilt(EvaluationObjective):
@@ -199,20 +130,20 @@ class TrunkTilt(EvaluationObjective):
         self.start_samples = int(start_samples)
         self._cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
+    @property
     def options(self) -> dict[str, Any]:
         return {"desired": self.desired, "start_samples": self.start_samples}
 
     def curve(self, space: psmkit.CharacteristicSpace, demo: psmkit.Demonstration) -> tuple[np.ndarray, np.ndarray]:
         """``(x, tilt change)`` of the demonstration's kept samples, x increasing."""
+        profile = space.profile(demo)
         cached = self._cache.get(demo)
-        transform = getattr(space, "transform", None)
-        if cached is not None and cached[0] is transform:
+        if cached is not None and cached[0] is profile:
             return cached[1], cached[2]
-        profile = _profile(space, demo)
         tilt = np.asarray(demo.signals["trunk_tilt"], dtype=float)[profile.start : profile.stop]
         change = tilt - tilt[: self.start_samples].mean()
         x, keep = np.unique(profile.x, return_index=True)
-        self._cache[demo] = (transform, x, change[keep])
+        self._cache[demo] = (profile, x, change[keep])
         return x, change[keep]
 
     def values(self, basis, space, demo, x):
@@ -255,6 +186,7 @@ class SpeedProfile(EvaluationObjective):
             self.group = str(group)
         self._cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
+    @property
     def options(self) -> dict[str, Any]:
         return {"desired": self.desired, "quantity": self.quantity, "group": self.group}
 
@@ -277,7 +209,7 @@ class SpeedProfile(EvaluationObjective):
         mean = max(float(np.mean(speed)), 1e-9)
         phase, fraction = np.zeros(0), np.zeros(0)
         if self.quantity == "time":
-            profile = _profile(space, demo)
+            profile = space.profile(demo)
             phase, keep = np.unique(profile.x, return_index=True)
             t = profile.t[keep]
             fraction = (t - t[0]) / max(float(t[-1] - t[0]), 1e-12)
@@ -322,8 +254,7 @@ class RangeOfMotion(EvaluationObjective):
         return [psmkit.Basis(self.name, self.group, self.name, 0, None, model_side=False)]
 
     def value(self, basis, space, demo):
-        low = space.segment_domain(0, demo=demo)[0]
-        high = space.segment_domain(space.n_segments - 1, demo=demo)[1]
+        low, high = space.own_range(demo)
         return float(high - low)
 
 
@@ -342,17 +273,16 @@ class StartPosture(EvaluationObjective):
         ]
 
     def _joint_names(self, space) -> tuple[str, ...]:
-        if self._training:
-            return self._training[0].joint_names
-        transform = getattr(space, "transform", None)
-        return tuple(f"joint_{j + 1}" for j in range(transform.n_joints if transform is not None else 0))
+        if not self._training:
+            raise ConfigError("start_posture names its bases by the training demonstrations' joints: fit it first")
+        return self._training[0].joint_names
 
     def fit(self, space, demos):
         self._training = list(demos)
         return super().fit(space, demos)
 
     def value(self, basis, space, demo):
-        profile = _profile(space, demo)
+        profile = space.profile(demo)
         return float(demo.q_smooth[profile.start, basis.dim])
 
 

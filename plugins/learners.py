@@ -18,7 +18,13 @@ from typing import Any
 import numpy as np
 
 from psmkit.errors import ConfigError
-from psmkit.interfaces import LearnedWeights, WeightLearner, WeightLearningProblem
+from psmkit.interfaces import (
+    LearnedWeights,
+    WeightLearner,
+    WeightLearningProblem,
+    check_learner_support,
+)
+from psmkit.objectives import shrunk_spread
 
 __all__ = ["UniformLearner", "ConsistencyLearner", "register"]
 
@@ -52,6 +58,8 @@ class ConsistencyLearner(WeightLearner):
     """
 
     name = "consistency"
+    requires = frozenset({"leave_one_out"})
+    min_demonstrations = 2
 
     def __init__(self, shrinkage: float = 0.5) -> None:
         if not 0.0 <= shrinkage <= 1.0:
@@ -59,13 +67,8 @@ class ConsistencyLearner(WeightLearner):
         self.shrinkage = float(shrinkage)
 
     def learn(self, problem: WeightLearningProblem) -> LearnedWeights:
-        loo = getattr(problem, "leave_one_out_values", None)
-        if loo is None or problem.n_demonstrations < 2:
-            raise ConfigError(
-                "the consistency learner needs at least 2 training demonstrations and a model "
-                "that scores each against the mean of the others (the psm does)"
-            )
-        spread = self.spread(np.asarray(loo()), problem.groups)
+        check_learner_support(self, problem)
+        spread = self.spread(np.asarray(problem.leave_one_out_values()), problem.groups)
         return LearnedWeights(
             _normalised(spread), tuple(problem.basis_names), self.name,
             record=[{"iteration": 0, "median_spread": float(np.median(spread)), "shrinkage": self.shrinkage}],
@@ -73,13 +76,7 @@ class ConsistencyLearner(WeightLearner):
 
     def spread(self, values: np.ndarray, groups: tuple[str, ...]) -> np.ndarray:
         """Per-basis spread, shape (K,), from leave-one-out values of shape (N, K)."""
-        raw = values.mean(axis=0)
-        group_names = np.array(groups)
-        shrunk = raw.copy()
-        for group in set(groups):
-            members = group_names == group
-            shrunk[members] = (1 - self.shrinkage) * raw[members] + self.shrinkage * raw[members].mean()
-        return shrunk
+        return shrunk_spread(values, groups, self.shrinkage)
 
 
 def register(registry: Any) -> None:

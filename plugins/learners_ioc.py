@@ -47,7 +47,12 @@ import numpy as np
 import scipy.optimize
 
 from psmkit.errors import ConfigError, SolverError
-from psmkit.interfaces import LearnedWeights, WeightLearner, WeightLearningProblem
+from psmkit.interfaces import (
+    LearnedWeights,
+    WeightLearner,
+    WeightLearningProblem,
+    check_learner_support,
+)
 
 __all__ = ["ReferenceLearner", "CuttingPlaneLearner", "TrajectoryMatchingLearner", "register"]
 
@@ -268,6 +273,7 @@ class TrajectoryMatchingLearner(WeightLearner):
     """
 
     name = "trajectory_matching"
+    requires = frozenset({"parameters", "weight_gradient", "matching"})
 
     def __init__(
         self,
@@ -284,11 +290,7 @@ class TrajectoryMatchingLearner(WeightLearner):
         self.tolerance = float(tolerance)
 
     def learn(self, problem: WeightLearningProblem) -> LearnedWeights:
-        for method in ("solve_params", "weight_gradient", "matching_terms"):
-            if not hasattr(problem, method):
-                raise ConfigError(
-                    f"trajectory_matching needs a problem with {method}() (the psm's, on the fast QP path)"
-                )
+        check_learner_support(self, problem)
         N = problem.n_demonstrations
         K = len(problem.basis_names)
         scale = _scale(problem)

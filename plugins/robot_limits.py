@@ -32,7 +32,8 @@ make the arm crawl near the goal: durations of hours were measured.)
 Every reproduction is verified on the rolled-out trajectory
 (:meth:`RobotLimits.verify`): peak position (distance from the middle of
 the range over half its width), speed, acceleration and ``rnea`` torque of
-each joint as a fraction of its limit. :func:`format_limit_table` prints it.
+each joint as a fraction of its limit, a :class:`psmkit.LimitReport` (its
+``table()`` prints it).
 
 Options (``conf/constraints/robot_limits.yaml``)
 -------------------------------------------------
@@ -60,12 +61,12 @@ import numpy as np
 
 from psmkit.demonstration import Trajectory
 from psmkit.errors import ConfigError, InfeasibleError
-from psmkit.interfaces import CharacteristicSpace, ConstraintSet, LinearConstraints
+from psmkit.interfaces import CharacteristicSpace, ConstraintSet, LimitReport, LinearConstraints
 
 if TYPE_CHECKING:
     from psmkit_plugins.robot_model import RobotModel
 
-__all__ = ["KINDS", "UNITS", "RobotLimits", "RobotLimitRows", "limit_report", "format_limit_table", "register"]
+__all__ = ["KINDS", "UNITS", "RobotLimits", "RobotLimitRows", "limit_report", "register"]
 
 #: Limit kinds, in table order.
 KINDS: tuple[str, ...] = ("position", "velocity", "acceleration", "torque")
@@ -99,25 +100,16 @@ _FLAT = 1e-9
 class RobotLimitRows(LinearConstraints):
     """Rows of :class:`RobotLimits` with what each row limits, for error messages.
 
-    kinds, joints : one entry per row. phases : (m,) phase of each row.
-    limits : (m,) the enforced limit of each row. x_range : the movement's phase range.
+    kinds, joints : one entry per row. limits : (m,) the enforced limit of each row.
+    x_range : the movement's phase range.
     """
 
     kinds: list[str] = field(default_factory=list)
     joints: list[str] = field(default_factory=list)
-    phases: np.ndarray = field(default_factory=lambda: np.zeros(0))
     limits: np.ndarray = field(default_factory=lambda: np.zeros(0))
     x_range: tuple[float, float] = (0.0, 1.0)
 
-    def select(self, keep: np.ndarray) -> RobotLimitRows:
-        """The rows where ``keep`` (bool, shape (m,)) is true, with their metadata."""
-        keep = np.asarray(keep, dtype=bool)
-        pick = np.flatnonzero(keep)
-        return RobotLimitRows(
-            self.A[keep], self.lower[keep], self.upper[keep], [self.labels[i] for i in pick], self.source,
-            kinds=[self.kinds[i] for i in pick], joints=[self.joints[i] for i in pick],
-            phases=self.phases[keep], limits=self.limits[keep], x_range=self.x_range,
-        )
+    ROW_FIELDS = (*LinearConstraints.ROW_FIELDS, "kinds", "joints", "limits")
 
     def describe(self, rows: np.ndarray, excess: np.ndarray) -> str:
         """Which joint, limit and part of the movement the violated ``rows`` (with ``excess``) are."""
@@ -155,8 +147,8 @@ class RobotLimits(ConstraintSet):
     """Joint position, velocity, acceleration and torque limits of a robot (see the module docstring)."""
 
     name = "robot_limits"
-    stage = "timing"
-    #: The PSM builds this set twice: for the shape (position rows) and, with the path fixed, for the timing.
+    honoured_by = frozenset({"path_rows"})
+    #: Built twice: for the shape (position rows) and, with the path fixed, for the timing.
     needs_path = True
 
     def __init__(
@@ -236,10 +228,9 @@ class RobotLimits(ConstraintSet):
     def build(self, space: CharacteristicSpace, context: dict[str, Any]) -> LinearConstraints:
         """Position rows (no ``path`` in the context) or timing rows along ``context["path"]``.
 
-        Context keys: ``grid`` (phases, shape (m,)), ``model`` (with ``joint_names``),
-        ``phase_axes`` (V, shape (n, n), ``q = V [x, q'_2..q'_n]``), ``start`` and
-        ``goal`` (poses, shape (n,), or None), and for the timing stage ``path``: a
-        callable ``x -> (q, dq/dx, d2q/dx2)``, each of shape (len(x), n).
+        Context keys (see :class:`psmkit.ConstraintSet`): ``grid``, ``model``,
+        ``phase_axes``, ``x_range``, ``start``, ``goal``, ``start_energy``, and for
+        the timing stage ``path``.
         """
         model = context["model"]
         robot = self.robot_for(model.joint_names)
@@ -249,23 +240,22 @@ class RobotLimits(ConstraintSet):
                 if pose is not None:
                     robot.check_range(pose, what)
         limits = self._planning_limits(robot, start, goal)
-        x_range = (space.context.x_start, space.context.x_goal) if getattr(space, "context", None) else (0.0, 1.0)
+        x_range = tuple(context["x_range"])
         grid = np.asarray(context["grid"], dtype=float)
         if "path" not in context:
             return self._position_rows(space, robot, limits, grid, context, x_range)
         grid = np.unique(np.concatenate([[x_range[0]], grid]))
-        return self._timing_rows(space, robot, limits, grid, context["path"], x_range)
+        return self._timing_rows(space, robot, limits, grid, context, x_range)
 
     def _empty(self, n_params: int, x_range: tuple[float, float]) -> RobotLimitRows:
         return RobotLimitRows(np.zeros((0, n_params)), np.zeros(0), np.zeros(0), [], self.name, x_range=x_range)
 
     def _position_rows(self, space, robot, limits, grid, context, x_range) -> RobotLimitRows:
-        n_params = space.model_map("effort", None, grid[:1])[0].shape[1]
         if not self.enabled["position"] or grid.size == 0:
-            return self._empty(n_params, x_range)
-        V = np.asarray(context.get("phase_axes", getattr(getattr(space, "transform", None), "V", None)), dtype=float)
-        if V.ndim != 2 or V.shape != (robot.n_joints, robot.n_joints):
-            raise ConfigError("robot_limits: the model passed no phase axes (phase_axes) for the position rows")
+            return self._empty(space.n_params, x_range)
+        V = np.asarray(context["phase_axes"], dtype=float)
+        if V.shape != (robot.n_joints, robot.n_joints):
+            raise ConfigError(f"robot_limits: the phase axes have shape {V.shape}, expected {(robot.n_joints,) * 2}")
         lateral = [space.model_map("position", dim, grid)[0] for dim in range(robot.n_joints - 1)]
         blocks, lower, upper, labels, joints, phases, bounds = [], [], [], [], [], [], []
         for j, joint in enumerate(robot.joint_names):
@@ -298,7 +288,8 @@ class RobotLimits(ConstraintSet):
         b = robot.inverse_dynamics(q, dq, d2q) - g
         return a, b, g
 
-    def _timing_rows(self, space, robot, limits, grid, path, x_range) -> RobotLimitRows:
+    def _timing_rows(self, space, robot, limits, grid, context, x_range) -> RobotLimitRows:
+        path = context["path"]
         A_u, _ = space.model_map("effort", None, grid)
         A_E, b_E = space.model_map("kinetic_energy", None, grid)
         if grid.size == 0 or not any(self.enabled[k] for k in ("velocity", "acceleration", "torque")):
@@ -333,7 +324,7 @@ class RobotLimits(ConstraintSet):
                     offset = d2q[:, j] * b_E
                     add("acceleration", j, A, -amax - offset, amax - offset, every, amax)
         if self.enabled["torque"]:
-            self._check_holds(space, robot, limits, path, x_range)
+            self._check_holds(robot, limits, path, x_range, context.get("start_energy", 0.0))
             a, b, g = self.path_coefficients(robot, q, dq, d2q)
             for j in range(robot.n_joints):
                 tmax = limits["torque"][j]
@@ -348,13 +339,12 @@ class RobotLimits(ConstraintSet):
             kinds=kinds, joints=joints, phases=np.concatenate(phases), limits=np.concatenate(bounds), x_range=x_range,
         )
 
-    def _check_holds(self, space, robot, limits, path, x_range) -> None:
+    def _check_holds(self, robot, limits, path, x_range, start_energy: float) -> None:
         """Raise :class:`InfeasibleError` if gravity alone at the goal (or a start at rest) exceeds a torque limit.
 
         No timing can help there: the arm rests at the goal under the terminal law.
         """
-        context = getattr(space, "context", None)
-        at_rest = context is None or context.energy_start <= 0
+        at_rest = start_energy <= 0
         poses = [(x_range[1], "holding the goal pose", 100)] + ([(x_range[0], "holding the start pose", 0)] if at_rest else [])
         for x, what, percent in poses:
             q = path(np.array([x]))[0]
@@ -370,7 +360,7 @@ class RobotLimits(ConstraintSet):
                 )
 
     # -- what the PSM asks besides rows --------------------------------------------------------
-    def timing_scale(self, plan: Any, context: dict[str, Any]) -> float:
+    def timing_scale(self, context: dict[str, Any]) -> float:
         """The largest ``lambda <= 1`` with the plan's timing scaled by it within every timing limit.
 
         ``E -> lambda E`` and ``u -> lambda u`` scale joint speeds by
@@ -380,9 +370,8 @@ class RobotLimits(ConstraintSet):
         """
         robot = self.robot_for(context["model"].joint_names)
         limits = self._planning_limits(robot, context.get("start"), context.get("goal"))
-        grid = np.unique(np.concatenate([[plan.x_start], np.asarray(context["grid"], dtype=float)]))
-        energy = np.maximum([plan.energy(float(x)) for x in grid], 0.0)
-        effort = np.array([plan.effort(float(x)) for x in grid])
+        grid = np.asarray(context["grid"], dtype=float)
+        energy, effort = np.asarray(context["energy"], dtype=float), np.asarray(context["effort"], dtype=float)
         q, dq, d2q = context["path"](grid)
         ratios = [1.0]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -422,11 +411,11 @@ class RobotLimits(ConstraintSet):
         return {"velocity": np.asarray(velocity, dtype=float), "acceleration": np.asarray(acceleration, dtype=float)}
 
     # -- verification --------------------------------------------------------------------
-    def verify(self, trajectory: Trajectory) -> dict[str, Any]:
+    def verify(self, trajectory: Trajectory) -> LimitReport:
         """Peak-to-limit fractions of a rolled-out trajectory for the enforced limits (see :func:`limit_report`)."""
         robot = self.robot_for(trajectory.joint_names)
         kinds = tuple(k for k in KINDS if self.enabled[k])
-        return limit_report(trajectory, robot, kinds=kinds, limits=self.enforced_limits(robot))
+        return limit_report(trajectory, robot, kinds=kinds, limits=self.enforced_limits(robot), source=self.name)
 
     def __repr__(self) -> str:
         on = ", ".join(k for k in KINDS if self.enabled[k]) or "none"
@@ -440,7 +429,8 @@ def limit_report(
     robot: Any,
     kinds: Sequence[str] = KINDS,
     limits: Mapping[str, np.ndarray] | None = None,
-) -> dict[str, Any]:
+    source: str = "robot_limits",
+) -> LimitReport:
     """Peak value of each joint and limit kind over a trajectory, as a fraction of the limit.
 
     Works for any trajectory (e.g. one reproduced without ``robot_limits``).
@@ -457,11 +447,12 @@ def limit_report(
 
     Returns
     -------
-    dict
-        ``robot``: name; ``fractions``: ``{joint: {kind: fraction}}``;
-        ``peaks``: ``{joint: {kind: {"peak", "limit", "fraction", "time", "unit"}}}``
-        (``peak`` is the signed value with the largest magnitude; for
-        position the joint angle itself, ``limit`` the range end it approaches).
+    LimitReport
+        ``peaks[joint][kind]``: ``peak`` (the signed value with the largest
+        magnitude; for position the joint angle itself), ``limit`` (for position
+        the range end it approaches), ``fraction``, ``time``, ``unit``; for
+        position also ``lower``, ``upper`` and ``margin`` (the smallest distance
+        [rad] to either end of the range over the motion).
     """
     robot = load_robot(robot, trajectory.joint_names)
     limits = dict(robot.limits() if limits is None else limits)
@@ -472,10 +463,9 @@ def limit_report(
     values: dict[str, np.ndarray] = {"velocity": qd, "acceleration": qdd}
     if "torque" in kinds:
         values["torque"] = robot.inverse_dynamics(q, qd, qdd)
-    fractions: dict[str, dict[str, float]] = {}
     peaks: dict[str, dict[str, dict[str, Any]]] = {}
     for j, joint in enumerate(robot.joint_names):
-        fractions[joint], peaks[joint] = {}, {}
+        peaks[joint] = {}
         for kind in kinds:
             if kind == "position":
                 middle = 0.5 * (limits["upper"][j] + limits["lower"][j])
@@ -490,49 +480,11 @@ def limit_report(
                 k = int(np.argmax(ratio))
                 peak = float(values[kind][k, j])
             fraction = float(ratio[k])
-            fractions[joint][kind] = fraction
             peaks[joint][kind] = {"peak": peak, "limit": limit, "fraction": fraction, "time": float(trajectory.t[k]), "unit": UNITS[kind]}
             if kind == "position":
-                peaks[joint][kind].update(lower=float(limits["lower"][j]), upper=float(limits["upper"][j]))
-    return {"robot": robot.name, "fractions": fractions, "peaks": peaks, "duration": trajectory.duration}
-
-
-def format_limit_table(report: Trajectory | Mapping[str, Any], title: str | None = None) -> str:
-    """A plain-text table of peak-to-limit fractions, one row per joint.
-
-    ``report`` is a :func:`limit_report` result or a trajectory reproduced
-    under ``robot_limits`` (its ``info["limit_report"]``). Each cell is
-    ``fraction (|peak|/limit)``, for positions ``fraction (angle at the peak
-    in [lower, upper])``; a fraction above 1 exceeds the limit.
-    """
-    if isinstance(report, Trajectory):
-        found = report.info.get("limit_report")
-        if found is None:
-            raise ConfigError("this trajectory was not reproduced under robot_limits: it has no limit_report")
-        report = found
-    peaks = report["peaks"]
-    kinds = [k for k in KINDS if any(k in per for per in peaks.values())]
-    header = ["joint"] + [f"{k} [{UNITS[k]}]" for k in kinds]
-    rows = []
-    for joint, per in peaks.items():
-        cells = [joint]
-        for kind in kinds:
-            if kind not in per:
-                cells.append("-")
-            elif kind == "position":
-                entry = per[kind]
-                cells.append(f"{entry['fraction']:.3f} ({entry['peak']:.3g} in [{entry['lower']:.3g}, {entry['upper']:.3g}])")
-            else:
-                entry = per[kind]
-                cells.append(f"{entry['fraction']:.3f} ({abs(entry['peak']):.3g}/{abs(entry['limit']):.3g})")
-        rows.append(cells)
-    widths = [max(len(r[c]) for r in [header] + rows) for c in range(len(header))]
-    lines = [title or f"robot {report['robot']!r}: peak as a fraction of the limit (peak/limit)"]
-    lines.append("  ".join(h.ljust(w) for h, w in zip(header, widths)))
-    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
-    worst = max((e["fraction"] for per in peaks.values() for e in per.values()), default=float("nan"))
-    lines.append(f"largest fraction {worst:.3f}; duration {report.get('duration', float('nan')):.3f} s")
-    return "\n".join(lines)
+                margin = float(np.min(np.minimum(q[:, j] - limits["lower"][j], limits["upper"][j] - q[:, j])))
+                peaks[joint][kind].update(lower=float(limits["lower"][j]), upper=float(limits["upper"][j]), margin=margin)
+    return LimitReport(source, robot.name, peaks, trajectory.duration)
 
 
 def register(registry: Any) -> None:

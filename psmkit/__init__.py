@@ -21,6 +21,7 @@ from psmkit.api import (
     load_dataset,
     load_model,
     reproduce,
+    split_training,
     train,
     training_set,
 )
@@ -29,6 +30,8 @@ from psmkit.errors import *  # noqa: F403
 from psmkit.errors import __all__ as _error_names
 from psmkit.hookspecs import hookimpl
 from psmkit.interfaces import (
+    CONSTRAINT_WAYS,
+    LEARNING_CAPABILITIES,
     Basis,
     BasisObjective,
     CharacteristicSpace,
@@ -39,11 +42,14 @@ from psmkit.interfaces import (
     Evaluation,
     Evaluator,
     LearnedWeights,
+    LimitReport,
     LinearConstraints,
     PenaltyCurve,
     TrajectoryModel,
     WeightLearner,
     WeightLearningProblem,
+    check_constraint_support,
+    check_learner_support,
 )
 from psmkit.registry import Registry, load_registry
 
@@ -63,6 +69,7 @@ __all__ = [
     "reproduce",
     "train",
     "training_set",
+    "split_training",
     "Demonstration",
     "Trajectory",
     "check_demonstration_set",
@@ -82,6 +89,11 @@ __all__ = [
     "TrajectoryModel",
     "WeightLearner",
     "WeightLearningProblem",
+    "LimitReport",
+    "CONSTRAINT_WAYS",
+    "LEARNING_CAPABILITIES",
+    "check_constraint_support",
+    "check_learner_support",
     "Registry",
     "load_registry",
     *_error_names,

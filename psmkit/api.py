@@ -27,11 +27,15 @@ import numpy as np
 from psmkit.demonstration import Demonstration, Trajectory, check_demonstration_set
 from psmkit.errors import ConfigError, DatasetError
 from psmkit.interfaces import (
+    BasisObjective,
     ConstraintSet,
     Evaluation,
     Evaluator,
     LearnedWeights,
     TrajectoryModel,
+    WeightLearner,
+    check_constraint_support,
+    check_learner_support,
 )
 from psmkit.model_io import component_arrays, read_model_files, require_plugin, write_model_files
 from psmkit.registry import Registry, load_registry
@@ -46,6 +50,8 @@ __all__ = [
     "reproduce",
     "load_model",
     "training_set",
+    "split_training",
+    "THERAPIST_LABEL",
 ]
 
 log = logging.getLogger("psmkit")
@@ -67,6 +73,9 @@ DEFAULTS: dict[str, Any] = {
 
 Component = str | Mapping[str, Any] | Any
 
+#: The label of the demonstrations models and evaluators are trained on.
+THERAPIST_LABEL = "therapist"
+
 
 def _split(spec: Component, kind: str) -> tuple[str, dict[str, Any]]:
     if isinstance(spec, str):
@@ -79,25 +88,40 @@ def _split(spec: Component, kind: str) -> tuple[str, dict[str, Any]]:
     raise ConfigError(f"a {kind} must be a registered name, a mapping with 'name', or an instance; got {spec!r}")
 
 
+_BASES = {
+    "model": TrajectoryModel,
+    "objective": BasisObjective,
+    "constraint": ConstraintSet,
+    "evaluator": Evaluator,
+    "learner": WeightLearner,
+}
+
+
 def _build(registry: Registry, kind: str, spec: Component) -> tuple[Any, dict[str, Any]]:
-    """An instance for ``spec`` and the JSON config that rebuilds it."""
-    base = {
-        "model": TrajectoryModel,
-        "evaluator": Evaluator,
-        "constraint": ConstraintSet,
-    }.get(kind)
-    if base is not None and isinstance(spec, base) or (
-        not isinstance(spec, str | Mapping) and hasattr(spec, "name")
-    ):
-        return spec, {"name": spec.name}
+    """An instance for ``spec`` and the JSON config that rebuilds it.
+
+    An instance given directly resolves other plugins through ``registry`` unless it has one.
+    """
+    if isinstance(spec, _BASES[kind]):
+        if spec.registry is None:
+            spec.registry = registry
+        # Objective families declare the options that rebuild them (a loaded model restores them).
+        options = dict(spec.options) if isinstance(spec, BasisObjective) else {}
+        return spec, {"name": spec.name, **options}
     name, options = _split(spec, kind)
     return registry.create(kind, name, **options), {"name": name, **options}
 
 
+def split_training(demos: Sequence[Demonstration]) -> tuple[list[Demonstration], list[Demonstration]]:
+    """``(training, rest)``: the demonstrations labelled ``therapist`` and the others."""
+    training = [d for d in demos if d.label == THERAPIST_LABEL]
+    return training, [d for d in demos if d.label != THERAPIST_LABEL]
+
+
 def training_set(demos: Sequence[Demonstration]) -> list[Demonstration]:
     """The demonstrations to learn from: those labelled ``therapist``, or all if none is."""
-    therapist = [d for d in demos if d.label == "therapist"]
-    return therapist if therapist else list(demos)
+    training, _ = split_training(demos)
+    return training if training else list(demos)
 
 
 class DemonstrationSet(list):
@@ -208,6 +232,16 @@ def load_model(path: str | Path, *, registry: Registry | None = None) -> Trained
         raise ModelFormatError(f"{path}: the file holds no trajectory model")
     model_cls = require_plugin(registry, "model", model_info["plugin"], path)
     model = model_cls.from_data(component_arrays(arrays, "model"), model_info["meta"])
+    model.registry = registry
+    config = metadata.get("config", {})
+    objectives = config.get("objectives") or []
+    if objectives and model.characteristic_space() is not None:
+        families = []
+        for spec in objectives:
+            name, options = _split(spec, "objective")
+            require_plugin(registry, "objective", name, path)
+            families.append(registry.create("objective", name, **options))
+        model.restore_objectives(families)
     weights = None
     if metadata.get("weights"):
         info = metadata["weights"]
@@ -223,7 +257,8 @@ def load_model(path: str | Path, *, registry: Registry | None = None) -> Trained
         info = components["evaluator"]
         evaluator_cls = require_plugin(registry, "evaluator", info["plugin"], path)
         evaluator = evaluator_cls.from_data(component_arrays(arrays, "evaluator"), info["meta"], model=model)
-    return TrainedModel(model, weights, evaluator, metadata.get("config", {}), registry)
+        evaluator.registry = registry
+    return TrainedModel(model, weights, evaluator, config, registry)
 
 
 def train(
@@ -277,12 +312,16 @@ def train(
         problem = model_obj.use_objectives(objective_objs, training)
         if learner is not None and problem is not None:
             learner_obj, config["learner"] = _build(registry, "learner", learner)
+            check_learner_support(learner_obj, problem, model_obj.name)
             log.info("learning weights with %s", learner_obj.name)
             weights = learner_obj.learn(problem)
             model_obj.set_weights(weights)
     evaluator_obj = None
     if evaluator is not None:
         evaluator_obj, config["evaluator"] = _build(registry, "evaluator", evaluator)
+        reason = evaluator_obj.supports_model(model_obj)
+        if reason is not None:
+            raise ConfigError(f"evaluator {evaluator_obj.name!r} cannot grade model {model_obj.name!r}: {reason}")
         evaluator_obj.fit(training, model_obj)
     return TrainedModel(model_obj, weights, evaluator_obj, config, registry)
 
@@ -306,7 +345,7 @@ def evaluate(
         return trained.evaluator.score_many(list(demos))
     registry = registry or trained.registry or load_registry()
     evaluator_obj, _ = _build(registry, "evaluator", evaluator)
-    training = [d for d in demos if d.label == "therapist"]
+    training, _ = split_training(demos)
     if not training:
         raise ConfigError(
             "a new evaluator must be fitted on training demonstrations: include the demonstrations "
@@ -334,8 +373,9 @@ def reproduce(
     model = trained.model if isinstance(trained, TrainedModel) else trained
     sets = []
     if constraints:
-        registry = registry or getattr(trained, "registry", None) or load_registry()
+        registry = registry or (trained.registry if isinstance(trained, TrainedModel) else model.registry) or load_registry()
         sets = [_build(registry, "constraint", spec)[0] for spec in constraints]
+    check_constraint_support(model, sets)
     return model.reproduce(
         np.asarray(start, dtype=float),
         None if goal is None else np.asarray(goal, dtype=float),

@@ -20,7 +20,7 @@ into Hydra's run directory (``outputs/<date>/<time>``, or
 need no Hydra.
 
 The commands only compose and print: the work is done by
-:mod:`psmkit.runconfig` and :mod:`psmkit.experiments` on plain dicts.
+:mod:`psmkit.runconfig` and :mod:`psmkit.job` on plain dicts.
 """
 
 from __future__ import annotations
@@ -102,7 +102,8 @@ def _evaluate(
 ) -> None:
     from rich.table import Table
 
-    from psmkit.experiments import auroc, evaluation_rows, write_evaluations
+    from psmkit.metrics import auroc
+    from psmkit.results import evaluation_rows, write_evaluations
     from psmkit.runconfig import (
         evaluate_from_config,
         load_dataset_from_config,
@@ -143,7 +144,7 @@ def _reproduce(
 ) -> None:
     import numpy as np
 
-    from psmkit.experiments import write_trajectory_csv
+    from psmkit.results import write_trajectory_csv
     from psmkit.runconfig import (
         load_dataset_from_config,
         load_model_from_config,
@@ -165,34 +166,9 @@ def _reproduce(
         f"duration {trajectory.duration:.3f} s (demonstration {demo.duration:.3f} s), "
         f"{len(trajectory.t)} samples, largest final joint error {goal_error:.4g} rad"
     )
-    report = trajectory.info.get("limit_report")
-    if report:
-        print(format_limit_report(report))  # plain: a rich console would wrap the wide table
+    for report in (trajectory.info.get("verification") or {}).values():
+        print(report.table())  # plain: a rich console would wrap the wide table
     console.print(f"trajectory written to {_shown(path)}")
-
-
-def format_limit_report(report: dict[str, Any]) -> str:
-    """Peak-to-limit fractions per joint and limit kind (``Trajectory.info["limit_report"]``) as text.
-
-    A cell reads ``fraction (peak / limit unit)``; a fraction above 1 exceeds the limit.
-    """
-    peaks = report.get("peaks", {})
-    kinds = list(dict.fromkeys(kind for per_joint in peaks.values() for kind in per_joint))
-    header = ["joint", *kinds]
-    rows = []
-    for joint, per_joint in peaks.items():
-        cells = [joint]
-        for kind in kinds:
-            entry = per_joint.get(kind)
-            cells.append(
-                "-" if entry is None
-                else f"{entry['fraction']:.3f} ({abs(entry['peak']):.3g}/{abs(entry['limit']):.3g} {entry.get('unit', '')})"
-            )
-        rows.append(cells)
-    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
-    lines = [f"peak / limit on robot {report.get('robot', '?')} (verified on the rolled-out motion):"]
-    lines += ["  ".join(str(c).ljust(w) for c, w in zip(r, widths)) for r in [header, *rows]]
-    return "\n".join(lines)
 
 
 def _run(
@@ -201,7 +177,7 @@ def _run(
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
-    from psmkit.experiments import METRICS_FILE, REPORT_FILE, run_experiment
+    from psmkit.job import METRICS_FILE, REPORT_FILE, run_experiment
 
     console = _console()
     with Progress(

@@ -25,6 +25,7 @@ __all__ = [
     "SolverError",
     "InfeasibleError",
     "ConfigError",
+    "UnsupportedError",
     "PluginLoadWarning",
     "RecordingFormatError",
     "UnreadableFileError",
@@ -107,6 +108,11 @@ class InfeasibleError(SolverError):
 
 class ConfigError(PsmkitError, ValueError):
     """An option or config value is invalid."""
+
+
+class UnsupportedError(ConfigError):
+    """A plugin was asked for a capability it does not offer (a model for a constraint set it
+    cannot honour, a learner for a problem method the model does not provide, ...)."""
 
 
 class PluginLoadWarning(UserWarning):

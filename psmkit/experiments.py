@@ -1,404 +1,208 @@
-"""The main job (``psmkit run``) and the result files every command writes.
+"""The two experiments of the main job, on plain data.
 
-:func:`run_experiment` takes a composed config as a plain dict (see
-:mod:`psmkit.runconfig`): for each exercise it loads the dataset, trains on
-the therapist's demonstrations, scores every demonstration, and measures how
-well the penalty separates correct from erroneous executions (AUROC). It
-writes into the run directory:
+Experiment 1, reproduction: every model (the configured one and the
+baselines) is trained on the therapist's demonstrations and reproduces each
+held-out correct demonstration from its start to its goal; RMSE in
+normalised time and DTW distance against that demonstration, durations, and
+the same again under the phase-velocity limit and the robot's limits.
 
-``metrics.json``
-    AUROC per exercise and its mean, penalties per label, timings [s].
-``evaluations.csv``, ``evaluations.json``
-    One row per scored demonstration.
-``report.md``
-    The same, for a person.
-``models/<exercise>/``
-    The trained models (with ``experiment.save_models``).
+Experiment 2, evaluation: every evaluator (the model's own and the
+baselines) scores the correct and the erroneous executions; per set the
+min, max, mean and spread of the log penalties, and the AUROC.
+
+Both return JSON-friendly dicts, plus the few trajectories and evaluations
+the figures need (kept under keys starting with ``_``, which are not
+written to metrics.json).
 """
 
 from __future__ import annotations
 
-import csv
-import json
+import logging
 import time
-from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from psmkit.api import TrainedModel, reproduce, split_training, train
 from psmkit.demonstration import Demonstration, Trajectory
-from psmkit.errors import ConfigError
-from psmkit.interfaces import Evaluation
-from psmkit.metrics import auroc
-from psmkit.registry import Registry
-from psmkit.runconfig import component, load_dataset_from_config, train_from_config
+from psmkit.errors import ConfigError, PsmkitError
+from psmkit.metrics import auroc, dtw_distance, log_summary, rmse_normalised
+from psmkit.phase import principal_axes
+from psmkit.registry import Registry, load_registry
 
-__all__ = [
-    "auroc",
-    "run_experiment",
-    "evaluation_rows",
-    "write_evaluations",
-    "write_trajectory_csv",
-    "write_report",
-    "METRICS_FILE",
-    "REPORT_FILE",
-]
+__all__ = ["reproduction_study", "evaluation_study", "phase_speed"]
 
-METRICS_FILE = "metrics.json"
-REPORT_FILE = "report.md"
-EVALUATIONS_CSV = "evaluations.csv"
-EVALUATIONS_JSON = "evaluations.json"
-
-#: Called as ``progress(description, completed, total)`` while the job runs.
-ProgressCallback = Callable[[str, int, int], None]
+log = logging.getLogger("psmkit")
 
 
-def evaluation_rows(evaluations: Sequence[Evaluation], **extra: Any) -> list[dict[str, Any]]:
-    """Flat rows (name, label, penalty, top feedback, breakdown) for tables and CSV."""
-    rows = []
-    for evaluation in evaluations:
-        row: dict[str, Any] = {
-            **extra,
-            "demonstration": evaluation.name,
-            "label": evaluation.label,
-            "penalty": float(evaluation.penalty),
-            "top_feedback": evaluation.feedback[0] if evaluation.feedback else "",
-        }
-        row.update({f"penalty_{k}": float(v) for k, v in evaluation.breakdown.items()})
-        rows.append(row)
-    return rows
+def phase_speed(trajectory: Trajectory, direction: np.ndarray) -> np.ndarray:
+    """Phase speed ``qd @ v1`` [rad/s] of a trajectory along the principal direction, shape (T,)."""
+    return trajectory.qd @ direction
 
 
-def write_evaluations(
-    evaluations: Sequence[Evaluation], directory: Path, rows: list[dict[str, Any]] | None = None
-) -> tuple[Path, Path]:
-    """Write ``evaluations.csv`` and ``evaluations.json`` into ``directory``; return both paths."""
-    directory.mkdir(parents=True, exist_ok=True)
-    rows = evaluation_rows(evaluations) if rows is None else rows
-    csv_path = directory / EVALUATIONS_CSV
-    columns: list[str] = []
-    for row in rows:
-        columns.extend(key for key in row if key not in columns)
-    with csv_path.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=columns)
-        writer.writeheader()
-        writer.writerows(rows)
-    json_path = directory / EVALUATIONS_JSON
-    json_path.write_text(json.dumps([e.to_json() for e in evaluations], indent=2))
-    return csv_path, json_path
+def _split(demos: Sequence[Demonstration]) -> tuple[list[Demonstration], list[Demonstration]]:
+    training, rest = split_training(demos)
+    if not training:
+        raise ConfigError("the main job needs demonstrations labelled 'therapist' to train on")
+    return training, rest
 
 
-def write_trajectory_csv(trajectory: Trajectory, path: Path) -> Path:
-    """Write a trajectory as CSV: ``t`` [s], then ``q_<joint>`` [rad], ``qd_<joint>``, ``qdd_<joint>``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    names = trajectory.joint_names
-    header = ["t", *(f"q_{j}" for j in names), *(f"qd_{j}" for j in names), *(f"qdd_{j}" for j in names)]
-    table = np.column_stack([trajectory.t, trajectory.q, trajectory.qd, trajectory.qdd])
-    np.savetxt(path, table, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
-    return path
+def _reproduce_all(
+    model: TrainedModel,
+    held_out: Sequence[Demonstration],
+    constraints: Sequence[Mapping[str, Any]],
+    direction: np.ndarray,
+    registry: Registry | None,
+) -> tuple[dict[str, Any], list[Trajectory | None]]:
+    rmse, dtw, durations, demo_durations, peaks, fractions, failures = [], [], [], [], [], [], []
+    trajectories: list[Trajectory | None] = []
+    for demo in held_out:
+        try:
+            trajectory = reproduce(
+                model, start=demo.q_smooth[0], goal=demo.q_smooth[-1], constraints=list(constraints), registry=registry
+            )
+        except (PsmkitError, NotImplementedError) as error:
+            failures.append(f"{demo.name}: {error}")
+            trajectories.append(None)
+            continue
+        trajectories.append(trajectory)
+        rmse.append(rmse_normalised(trajectory.t, trajectory.q, demo.t, demo.q_smooth))
+        dtw.append(dtw_distance(trajectory.q, demo.q_smooth))
+        durations.append(trajectory.duration)
+        demo_durations.append(demo.duration)
+        peaks.append(float(np.max(phase_speed(trajectory, direction))))
+        for report in (trajectory.info.get("verification") or {}).values():
+            fractions.append(report.fractions)
+    result: dict[str, Any] = {
+        "n": len(held_out),
+        "n_failed": len(failures),
+        "failures": failures[:5],
+        "rmse": float(np.mean(rmse)) if rmse else None,
+        "rmse_all": rmse,
+        "dtw": float(np.mean(dtw)) if dtw else None,
+        "duration": float(np.mean(durations)) if durations else None,
+        "demonstration_duration": float(np.mean(demo_durations)) if demo_durations else None,
+        "peak_phase_speed": float(np.max(peaks)) if peaks else None,
+    }
+    if fractions:
+        result["peak_to_limit"] = _worst_fractions(fractions)
+    return result, trajectories
 
 
-def _exercise_groups(
-    config: Mapping[str, Any], registry: Registry | None
-) -> list[tuple[str, Callable[[], list[Demonstration]]]]:
-    experiment = config.get("experiment") or {}
-    exercises = experiment.get("exercises")
-    if exercises:
-        if isinstance(exercises, str):
-            exercises = [exercises]
-        return [
-            (str(exercise), lambda exercise=exercise: load_dataset_from_config(config, registry=registry, exercise=exercise))
-            for exercise in exercises
-        ]
-    demos = load_dataset_from_config(config, registry=registry)
-    groups: dict[str, list[Demonstration]] = {}
-    for demo in demos:
-        groups.setdefault(str(demo.metadata.get("exercise", "all")), []).append(demo)
-    return [(name, lambda members=members: members) for name, members in groups.items()]
+def _worst_fractions(tables: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float]]:
+    """The largest peak-to-limit fraction per joint and limit over several reproductions."""
+    worst: dict[str, dict[str, float]] = {}
+    for table in tables:
+        for joint, limits in table.items():
+            if not isinstance(limits, Mapping):
+                continue
+            row = worst.setdefault(str(joint), {})
+            for limit, value in limits.items():
+                if value is not None and np.isfinite(value):
+                    row[str(limit)] = max(row.get(str(limit), 0.0), float(value))
+    return worst
 
 
-def run_experiment(
-    config: Mapping[str, Any],
-    output_dir: Path,
+def reproduction_study(
+    exercise: str,
+    demos: Sequence[Demonstration],
+    trained: TrainedModel,
+    settings: Mapping[str, Any],
     *,
     registry: Registry | None = None,
-    progress: ProgressCallback | None = None,
 ) -> dict[str, Any]:
-    """Run both experiments per exercise; write metrics, evaluations, figures and the report.
+    """Experiment 1 on one exercise.
 
     Parameters
     ----------
-    config : mapping
-        A composed config as a plain dict. ``experiment`` holds ``exercises``,
-        ``negative_label``, ``positive_label``, ``save_models``, ``figures``,
-        ``reproduction`` (see :func:`psmkit.studies.reproduction_study`; null
-        skips experiment 1) and ``evaluation`` (``baselines``: evaluator names).
-    output_dir : Path
-        The run directory.
-    progress : callable, optional
-        ``progress(description, completed, total)`` after each step.
-
-    Returns
-    -------
-    dict
-        The content of ``metrics.json``.
+    trained : TrainedModel
+        The configured model, trained on the therapist's demonstrations.
+    settings : mapping
+        ``baselines`` (model names), ``held_out`` (how many correct
+        demonstrations to reproduce; None for all), ``velocity_limit``
+        (constraint-set spec or None), ``robot_limits`` (spec or None),
+        ``constrained_held_out`` (how many under each limit).
     """
-    from psmkit.studies import evaluation_study, reproduction_study
-
-    started = time.perf_counter()
-    experiment = dict(config.get("experiment") or {})
-    negative_label = experiment.get("negative_label", "correct")
-    positive_label = experiment.get("positive_label", "erroneous")
-    if negative_label == positive_label:
-        raise ConfigError(f"experiment labels must differ, both are {negative_label!r}")
-    reproduction_settings = experiment.get("reproduction")
-    evaluation_settings = experiment.get("evaluation") or {}
-    output_dir.mkdir(parents=True, exist_ok=True)
-    groups = _exercise_groups(config, registry)
-    per_exercise = 3 + (1 if reproduction_settings else 0)
-    total = per_exercise * len(groups) + 1
-    step = 0
-
-    def advance(description: str) -> None:
-        nonlocal step
-        step += 1
-        if progress is not None:
-            progress(description, step, total)
-
+    training, rest = _split(demos)
+    held_out = [d for d in rest if d.label == "correct"][: settings.get("held_out") or None]
+    if not held_out:
+        raise ConfigError(f"{exercise}: no correct demonstrations to reproduce")
+    direction = principal_axes(training)[:, 0]
+    models: dict[str, TrainedModel] = {trained.model.name: trained}
+    fit_times: dict[str, float] = {}
+    for name in settings.get("baselines", []):
+        began = time.perf_counter()
+        models[name] = train(training, model=name, evaluator=None, registry=registry)
+        fit_times[name] = time.perf_counter() - began
     results: dict[str, Any] = {}
-    reproduction: dict[str, Any] = {}
-    evaluation: dict[str, Any] = {}
-    components: dict[str, Any] = {"model": component(config, "model"), "dataset": config.get("dataset")}
-    all_rows: list[dict[str, Any]] = []
-    all_evaluations: list[Evaluation] = []
-    figures: dict[str, str] = {}
-    figure_data: list[tuple[str, Any, Any, Any]] = []
-    for exercise, load in groups:
-        clock = time.perf_counter()
-        demos = load()
-        load_s = time.perf_counter() - clock
-        advance(f"{exercise}: loaded {len(demos)} demonstrations")
-        clock = time.perf_counter()
-        trained = train_from_config(config, demos, registry=registry)
-        train_s = time.perf_counter() - clock
-        advance(f"{exercise}: trained {trained.model.name}")
-        components = {k: v for k, v in trained.config.items() if k != "training_demonstrations"}
-        if experiment.get("save_models", True):
-            trained.save(output_dir / "models" / exercise)
-        if reproduction_settings:
-            study = reproduction_study(exercise, demos, trained, reproduction_settings, registry=registry)
-            reproduction[exercise] = {k: v for k, v in study.items() if not k.startswith("_")}
-            figure_data.append(("reproduction", exercise, study["_trajectories"], trained))
-            advance(f"{exercise}: reproduced with {', '.join(study['models'])}")
-        clock = time.perf_counter()
-        graded = evaluation_study(
-            exercise, demos, trained, evaluation_settings,
-            negative_label=negative_label, positive_label=positive_label, registry=registry,
-        )
-        evaluate_s = time.perf_counter() - clock
-        evaluation[exercise] = graded["evaluators"]
-        primary = trained.evaluator.name
-        evaluations = graded["_evaluations"][primary]
-        figure_data.append(("feedback", exercise, (graded["_graded"], evaluations), trained))
-        advance(f"{exercise}: graded {len(evaluations)} demonstrations with {', '.join(graded['evaluators'])}")
-        penalties = graded["evaluators"][primary]["penalties"]
-        results[exercise] = {
-            "auroc": graded["evaluators"][primary]["auroc"],
-            "n_demonstrations": {label: len(values) for label, values in penalties.items()},
-            "penalties": penalties,
-            "mean_penalty": {label: float(np.mean(values)) for label, values in penalties.items()},
-            "timings_s": {
-                "load": load_s,
-                "train": train_s,
-                "evaluate": evaluate_s,
-                "evaluate_per_demonstration": evaluate_s / max(len(evaluations), 1),
-            },
+    kept: dict[str, Any] = {"expert": held_out[0]}
+    for name, model in models.items():
+        began = time.perf_counter()
+        result, trajectories = _reproduce_all(model, held_out, [], direction, registry)
+        result["reproduce_s"] = (time.perf_counter() - began) / len(held_out)
+        if name in fit_times:
+            result["fit_s"] = fit_times[name]
+        results[name] = result
+        kept[name] = trajectories[0]
+    limited_count = settings.get("constrained_held_out") or len(held_out)
+    constrained: dict[str, Any] = {}
+    for label in ("velocity_limit", "robot_limits"):
+        spec = settings.get(label)
+        if not spec:
+            continue
+        constrained[label] = {}
+        for name, model in models.items():
+            result, trajectories = _reproduce_all(model, held_out[:limited_count], [spec], direction, registry)
+            unconstrained = results[name]["duration"]
+            if result["duration"] is not None and unconstrained:
+                result["duration_ratio"] = result["duration"] / unconstrained
+            constrained[label][name] = result
+            kept[f"{name}/{label}"] = trajectories[0]
+    return {"models": results, "constrained": constrained, "direction": direction.tolist(), "_trajectories": kept}
+
+
+def evaluation_study(
+    exercise: str,
+    demos: Sequence[Demonstration],
+    trained: TrainedModel,
+    settings: Mapping[str, Any],
+    *,
+    negative_label: str = "correct",
+    positive_label: str = "erroneous",
+    registry: Registry | None = None,
+) -> dict[str, Any]:
+    """Experiment 2 on one exercise.
+
+    ``settings["baselines"]`` names the evaluators scored beside the model's own.
+    """
+    if trained.evaluator is None:
+        raise ConfigError("the main job grades executions: choose an evaluator (psmkit plugins lists them)")
+    training, rest = _split(demos)
+    graded = [d for d in rest if d.label in (negative_label, positive_label)]
+    scored: dict[str, list] = {}
+    timings: dict[str, float] = {}
+    began = time.perf_counter()
+    scored[trained.evaluator.name] = trained.evaluator.score_many(graded)
+    timings[trained.evaluator.name] = (time.perf_counter() - began) / max(len(graded), 1)
+    registry = registry or trained.registry or load_registry()
+    for name in settings.get("baselines", []):
+        if name in scored:
+            continue
+        began = time.perf_counter()
+        evaluator = registry.create("evaluator", name).fit(training, trained.model)
+        scored[name] = evaluator.score_many(graded)
+        timings[name] = (time.perf_counter() - began) / max(len(graded), 1)
+    results: dict[str, Any] = {}
+    for name, evaluations in scored.items():
+        by_label: dict[str, list[float]] = {}
+        for evaluation in evaluations:
+            by_label.setdefault(evaluation.label, []).append(float(evaluation.penalty))
+        results[name] = {
+            "auroc": auroc(by_label.get(negative_label, []), by_label.get(positive_label, [])),
+            "log_penalty": {label: log_summary(values) for label, values in by_label.items()},
+            "spread_correct": log_summary(by_label.get(negative_label, [])).get("spread"),
+            "penalties": by_label,
+            "score_ms": 1000.0 * timings[name],
         }
-        all_rows.extend(evaluation_rows(evaluations, exercise=exercise))
-        all_evaluations.extend(evaluations)
-    if experiment.get("figures", True):
-        figures = _write_figures(figure_data, evaluation, output_dir, negative_label, positive_label)
-    advance("figures and report")
-    scores = [r["auroc"] for r in results.values() if r["auroc"] is not None]
-    metrics = {
-        "experiment": experiment.get("name", "default"),
-        "labels": {"negative": negative_label, "positive": positive_label},
-        "components": components,
-        "exercises": results,
-        "mean_auroc": float(np.mean(scores)) if scores else None,
-        "reproduction": reproduction,
-        "evaluation": evaluation,
-        "summary": _summary(reproduction, evaluation),
-        "figures": figures,
-        "timings_s": {"total": time.perf_counter() - started},
-    }
-    from psmkit import __version__
-
-    metrics["psmkit_version"] = __version__
-    (output_dir / METRICS_FILE).write_text(json.dumps(metrics, indent=2))
-    write_evaluations(all_evaluations, output_dir, rows=all_rows)
-    write_report(metrics, all_rows, output_dir / REPORT_FILE)
-    return metrics
-
-
-def _summary(reproduction: Mapping[str, Any], evaluation: Mapping[str, Any]) -> dict[str, Any]:
-    """Means over exercises: RMSE, DTW and duration per model, AUROC and spread per evaluator."""
-    summary: dict[str, Any] = {"rmse": {}, "dtw": {}, "duration": {}, "auroc": {}, "spread_correct": {}, "limited_duration": {}}
-    for result in reproduction.values():
-        for model, entry in result["models"].items():
-            for key in ("rmse", "dtw", "duration"):
-                if entry.get(key) is not None:
-                    summary[key].setdefault(model, []).append(entry[key])
-        for limit, entries in result.get("constrained", {}).items():
-            for model, entry in entries.items():
-                if entry.get("duration") is not None:
-                    summary["limited_duration"].setdefault(f"{model}/{limit}", []).append(entry["duration"])
-    for result in evaluation.values():
-        for evaluator, entry in result.items():
-            if entry.get("auroc") is not None:
-                summary["auroc"].setdefault(evaluator, []).append(entry["auroc"])
-            if entry.get("spread_correct") is not None:
-                summary["spread_correct"].setdefault(evaluator, []).append(entry["spread_correct"])
-    return {key: {name: float(np.mean(values)) for name, values in table.items()} for key, table in summary.items()}
-
-
-def _write_figures(
-    figure_data: Sequence[tuple[str, str, Any, Any]],
-    evaluation: Mapping[str, Any],
-    output_dir: Path,
-    negative_label: str,
-    positive_label: str,
-) -> dict[str, str]:
-    from psmkit.figures import feedback_figure, penalties_figure, reproduction_figure
-
-    written: dict[str, str] = {}
-    for kind, exercise, data, trained in figure_data:
-        if kind == "reproduction":
-            path = reproduction_figure(exercise, data, trained.joint_names, output_dir / f"reproduction_{exercise}.png", trained.model.name)
-            written[f"reproduction/{exercise}"] = path.name
-        elif kind == "feedback":
-            demos, evaluations = data
-            chosen = _feedback_example(demos, evaluations, positive_label)
-            if chosen is None:
-                continue
-            path = feedback_figure(exercise, chosen[0], chosen[1], trained.model, output_dir / f"feedback_{exercise}.png")
-            if path is not None:
-                written[f"feedback/{exercise}"] = path.name
-    if evaluation:
-        path = penalties_figure(evaluation, output_dir / "penalties.png", negative_label, positive_label)
-        written["penalties"] = path.name
-    return written
-
-
-def _feedback_example(demos: Sequence[Demonstration], evaluations: Sequence[Evaluation], positive_label: str) -> tuple[Demonstration, Evaluation] | None:
-    """An erroneous execution to explain: a path drift if there is one, else the worst."""
-    pairs = [(d, e) for d, e in zip(demos, evaluations) if d.label == positive_label]
-    if not pairs:
-        return None
-    drift = [p for p in pairs if p[0].metadata.get("error") == "path_drift"]
-    return max(drift or pairs, key=lambda p: p[1].penalty)
-
-
-def _fmt(value: float | None, digits: int = 3) -> str:
-    return "n/a" if value is None else f"{value:.{digits}f}"
-
-
-def write_report(metrics: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
-    """Write the Markdown report of a run of the main job (tables, then the figures)."""
-    negative = metrics["labels"]["negative"]
-    positive = metrics["labels"]["positive"]
-    components = metrics["components"]
-    figures = metrics.get("figures", {})
-    lines = [
-        f"# psmkit run: {metrics['experiment']}",
-        "",
-        f"Model `{components['model']['name']}`, evaluator "
-        f"`{(components.get('evaluator') or {}).get('name', 'none')}`, learner "
-        f"`{(components.get('learner') or {}).get('name', 'none')}`, dataset "
-        f"`{(components.get('dataset') or {}).get('name', '?')}`; psmkit {metrics['psmkit_version']}. "
-        f"Total time {metrics['timings_s']['total']:.1f} s.",
-        "",
-    ]
-    reproduction = metrics.get("reproduction") or {}
-    if reproduction:
-        lines += [
-            "## Experiment 1: reproduction",
-            "",
-            "Each model is trained on the therapist's demonstrations and reproduces every held-out "
-            "correct demonstration from its start to its goal. RMSE [rad]: both trajectories "
-            "resampled to 100 points in normalised time; DTW [rad]: multi-dimensional DTW of the "
-            "same resampled paths; durations [s].",
-            "",
-            "| exercise | model | RMSE | DTW | duration | demonstration | failed |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for exercise, result in reproduction.items():
-            for model, entry in result["models"].items():
-                lines.append(
-                    f"| {exercise} | {model} | {_fmt(entry['rmse'], 4)} | {_fmt(entry['dtw'], 3)} | "
-                    f"{_fmt(entry['duration'], 3)} | {_fmt(entry['demonstration_duration'], 3)} | "
-                    f"{entry['n_failed']}/{entry['n']} |"
-                )
-        lines += [
-            "",
-            "Under limits: the phase-velocity limit and the robot's joint limits (peak phase speed "
-            "[rad/s]; worst peak-to-limit fraction over joints and limit kinds; 1 is at the limit).",
-            "",
-            "| exercise | limit | model | duration | x unconstrained | peak phase speed | worst peak/limit |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for exercise, result in reproduction.items():
-            for limit, entries in result.get("constrained", {}).items():
-                for model, entry in entries.items():
-                    worst = None
-                    if entry.get("peak_to_limit"):
-                        worst = max(v for row in entry["peak_to_limit"].values() for v in row.values())
-                    note = f" ({entry['n_failed']} not supported/failed)" if entry["n_failed"] else ""
-                    lines.append(
-                        f"| {exercise} | {limit} | {model}{note} | {_fmt(entry['duration'], 3)} | "
-                        f"{_fmt(entry.get('duration_ratio'), 2)} | {_fmt(entry['peak_phase_speed'], 3)} | {_fmt(worst, 3)} |"
-                    )
-        lines.append("")
-        lines += [f"![{key}]({name})" for key, name in figures.items() if key.startswith("reproduction/")]
-        lines.append("")
-    evaluation = metrics.get("evaluation") or {}
-    if evaluation:
-        lines += [
-            "## Experiment 2: evaluation",
-            "",
-            f"AUROC: probability that an {positive} execution has a higher penalty than a {negative} "
-            f"one (1 is perfect, 0.5 chance). Log penalties per set: min / mean / max; spread: the "
-            f"standard deviation of the {negative} set's log penalties.",
-            "",
-            f"| exercise | evaluator | AUROC | log penalty {negative} | log penalty {positive} | spread {negative} | ms/demo |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for exercise, result in evaluation.items():
-            for evaluator, entry in result.items():
-                cells = []
-                for label in (negative, positive):
-                    summary = entry["log_penalty"].get(label) or {}
-                    cells.append(
-                        f"{_fmt(summary.get('min'), 2)} / {_fmt(summary.get('mean'), 2)} / {_fmt(summary.get('max'), 2)}"
-                        if summary else "n/a"
-                    )
-                lines.append(
-                    f"| {exercise} | {evaluator} | {_fmt(entry['auroc'])} | {cells[0]} | {cells[1]} | "
-                    f"{_fmt(entry['spread_correct'], 3)} | {entry['score_ms']:.1f} |"
-                )
-        lines.append("")
-        if "penalties" in figures:
-            lines += [f"![log penalties]({figures['penalties']})", ""]
-        lines += [f"![{key}]({name})" for key, name in figures.items() if key.startswith("feedback/")]
-        lines.append("")
-    flagged = sorted(
-        (r for r in rows if r["label"] == positive and r.get("top_feedback")),
-        key=lambda r: -r["penalty"],
-    )[:10]
-    if flagged:
-        lines += ["", f"## Feedback on the {positive} executions with the highest penalties", ""]
-        lines += [f"- {r.get('exercise', '')} `{r['demonstration']}` ({r['penalty']:.4g}): {r['top_feedback']}" for r in flagged]
-    lines += ["", f"Files: `{METRICS_FILE}` (every number), `{EVALUATIONS_CSV}`, `{EVALUATIONS_JSON}`, the PNG figures.", ""]
-    path.write_text("\n".join(lines))
-    return path
+    return {"evaluators": results, "_evaluations": scored, "_graded": graded}

@@ -123,22 +123,24 @@ def feedback_figure(
     path: Path,
     characteristic: str = "direction",
 ) -> Path | None:
-    """The characteristic of the optimal PSM and of a demonstration against the phase, and its
-    instantaneous penalty, with the feedback messages under it. None if the model has no plan."""
+    """A characteristic of the model's reproduction (from the demonstration's start to its goal)
+    and of the demonstration against the phase, and the demonstration's instantaneous penalty,
+    with the feedback messages under it. None if the model has no characteristic space."""
     space = model.characteristic_space()
-    plan_for = getattr(model, "plan", None)
-    if space is None or plan_for is None:
+    if space is None:
         return None
-    plan = plan_for(demo.q_smooth[0], demo.q_smooth[-1])
-    bound = plan.space
-    x = np.linspace(plan.x_start, plan.x_goal, 200)
+    trajectory = model.reproduce(demo.q_smooth[0], demo.q_smooth[-1])
+    reproduced = Demonstration(
+        t=trajectory.t, q=trajectory.q, joint_names=trajectory.joint_names, name=f"{model.name} reproduction"
+    )
+    low, high = space.own_range(reproduced)
+    x = np.linspace(low, high, 200)
     fig = plt.figure(figsize=(10, 5.2))
     grid = fig.add_gridspec(2, 2, height_ratios=[4, 1.3])
     left = fig.add_subplot(grid[0, 0])
-    for dim, name in enumerate(bound.dimension_names):
-        A, b = bound.model_map(characteristic, dim, x)
-        line = left.plot(x, A @ plan.p + b, lw=1.5, label=f"optimal PSM, {name}")[0]
-        left.plot(x, bound.expert_values(demo, characteristic, dim, x), color=line.get_color(), ls="--", lw=1.2, label=f"demonstration, {name}")
+    for dim, name in enumerate(space.dimension_names):
+        line = left.plot(x, space.expert_values(reproduced, characteristic, dim, x), lw=1.5, label=f"{model.name} reproduction, {name}")[0]
+        left.plot(x, space.expert_values(demo, characteristic, dim, x), color=line.get_color(), ls="--", lw=1.2, label=f"demonstration, {name}")
     left.set_xlabel("phase x [rad]")
     left.set_ylabel(f"{characteristic} d q'_i / dx" if characteristic == "direction" else characteristic)
     left.set_title(f"{exercise}: {demo.name} ({demo.metadata.get('error') or demo.label})", fontsize=9)

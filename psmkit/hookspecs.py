@@ -30,11 +30,13 @@ hookspec = pluggy.HookspecMarker(PROJECT)
 hookimpl = pluggy.HookimplMarker(PROJECT)
 
 
-@hookspec
+@hookspec(historic=True)
 def psmkit_register(registry: Registry) -> None:
     """Register implementations with ``registry.add_model``, ``add_objective``,
     ``add_constraint``, ``add_evaluator``, ``add_learner`` and ``add_dataset``.
 
     Each class names itself through its ``name`` class attribute; the registry
     checks its base class, that it is not abstract, and that the name is new.
+    Only a function marked ``@psmkit.hookimpl`` is a hook; pluggy calls it once,
+    when the plugin registers (the hook is historic).
     """

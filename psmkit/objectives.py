@@ -1,5 +1,15 @@
 """Basis objectives written against characteristics, with exact quadrature.
 
+The computations every basis shares live here, once:
+
+- :func:`basis_integral` / :func:`basis_integrals`: the expert side
+  ``J_b = integral over an interval of (g(x) - v(x))^2 dx`` by Gauss-Legendre
+  quadrature (one basis, or many evaluated with one call of the residual);
+- :func:`characteristic_quadratic`: the model side, ``(L, r)`` with
+  ``integral (f(x) - v(x))^2 dx = ||L p - r||^2`` for ``f(x) = A(x) p + b(x)``;
+- :func:`shrunk_spread`: the leave-one-out spread of each basis over training
+  demonstrations, shrunk towards its group's mean.
+
 :class:`CharacteristicObjective` is the base of every basis objective that
 integrates one trajectory characteristic of a :class:`~psmkit.CharacteristicSpace`
 (effort, kinetic energy, position, direction, curvature, or one a plugin's
@@ -16,7 +26,7 @@ training demonstrations' own characteristic as a function of the phase.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -25,11 +35,22 @@ from psmkit.demonstration import Demonstration
 from psmkit.errors import ConfigError
 from psmkit.interfaces import Basis, BasisObjective, CharacteristicSpace
 
-__all__ = ["CharacteristicObjective", "segment_quadrature"]
+__all__ = [
+    "CharacteristicObjective",
+    "segment_quadrature",
+    "basis_integral",
+    "basis_integrals",
+    "characteristic_quadratic",
+    "shrunk_spread",
+    "QUADRATURE_NODES",
+]
 
-#: Gauss-Legendre nodes per segment: exact for polynomials up to degree 15.
+#: Gauss-Legendre nodes per interval: exact for polynomials up to degree 15.
 QUADRATURE_NODES = 8
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(QUADRATURE_NODES)
+
+#: ``x -> residual``: phases, shape (m,), to residuals ``g(x) - v(x)``, shape (m,).
+Residual = Callable[[np.ndarray], np.ndarray]
 
 
 def segment_quadrature(low: float, high: float) -> tuple[np.ndarray, np.ndarray]:
@@ -38,6 +59,87 @@ def segment_quadrature(low: float, high: float) -> tuple[np.ndarray, np.ndarray]
         return np.full(QUADRATURE_NODES, low), np.zeros(QUADRATURE_NODES)
     half = 0.5 * (high - low)
     return low + half * (_GL_NODES + 1.0), half * _GL_WEIGHTS
+
+
+def basis_integrals(residual: Residual, intervals: Sequence[Sequence[tuple[float, float]]]) -> np.ndarray:
+    """``integral (g - v)^2 dx`` for several bases, with one call of ``residual``.
+
+    Parameters
+    ----------
+    residual : callable
+        ``x -> g(x) - v(x)``, phases shape (m,) to shape (m,).
+    intervals : sequence of K sequences of ``(low, high)``
+        The pieces each basis integrates over (empty pieces and empty lists give 0).
+
+    Returns
+    -------
+    array, shape (K,)
+    """
+    nodes, weights, owner = [], [], []
+    for index, pieces in enumerate(intervals):
+        for low, high in pieces:
+            if high <= low:
+                continue
+            x, w = segment_quadrature(low, high)
+            nodes.append(x)
+            weights.append(w)
+            owner.append(np.full(QUADRATURE_NODES, index))
+    if not nodes:
+        return np.zeros(len(intervals))
+    values = np.asarray(residual(np.concatenate(nodes)), dtype=float)
+    owner = np.concatenate(owner)
+    weights = np.concatenate(weights)
+    # one dot product per basis (not a scatter-add): the same sum, in the same order, for one interval
+    return np.array([weights[owner == k] @ values[owner == k] ** 2 for k in range(len(intervals))])
+
+
+def basis_integral(residual: Residual, low: float, high: float) -> float:
+    """``integral over [low, high] of (g - v)^2 dx`` (0 for an empty interval)."""
+    return float(basis_integrals(residual, [[(low, high)]])[0])
+
+
+def characteristic_quadratic(
+    space: CharacteristicSpace,
+    characteristic: str,
+    dim: int | None,
+    low: float,
+    high: float,
+    target: Residual,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(L, r)`` with ``integral over [low, high] of (f(x) - target(x))^2 dx = ||L p - r||^2``.
+
+    ``f(x) = A(x) p + b(x)`` is the model's characteristic (``space.model_map``);
+    L has shape (QUADRATURE_NODES, P), r shape (QUADRATURE_NODES,) (zero rows on an empty interval).
+    """
+    nodes, weights = segment_quadrature(low, high)
+    A, b = space.model_map(characteristic, dim, nodes)
+    root = np.sqrt(weights)
+    return root[:, None] * A, root * (target(nodes) - b)
+
+
+def shrunk_spread(values: np.ndarray, groups: Sequence[str], shrinkage: float) -> np.ndarray:
+    """Per-basis spread from leave-one-out values, shrunk towards each group's mean spread.
+
+    Parameters
+    ----------
+    values : array, shape (N, K)
+        ``J_b(d)`` of each training demonstration against the mean of the others.
+    groups : sequence of K group names
+    shrinkage : float in [0, 1]
+        0 keeps each basis' own mean; 1 gives every basis its group's mean (a few
+        demonstrations give noisy spreads).
+
+    Returns
+    -------
+    array, shape (K,)
+    """
+    raw = np.asarray(values, dtype=float).mean(axis=0)
+    names = np.asarray(groups)
+    shrunk = raw.copy()
+    for group in set(groups):
+        members = names == group
+        shrunk[members] = (1 - shrinkage) * raw[members] + shrinkage * raw[members].mean()
+    return shrunk
 
 
 class CharacteristicObjective(BasisObjective):
@@ -51,8 +153,6 @@ class CharacteristicObjective(BasisObjective):
 
     #: The characteristic this family integrates (a key of ``space.characteristics()``).
     characteristic: ClassVar[str] = ""
-    #: Whether the robot reproduces this characteristic (False: evaluation-only).
-    model_side: ClassVar[bool] = True
 
     def __init__(self, desired: Any = "zero") -> None:
         if isinstance(desired, str) and desired not in ("zero", "expert"):
@@ -65,6 +165,11 @@ class CharacteristicObjective(BasisObjective):
         self._training: list[Demonstration] = []
         self._constant: np.ndarray | None = None
 
+    @property
+    def desires_expert_mean(self) -> bool:
+        return isinstance(self.desired, str) and self.desired == "expert"
+
+    @property
     def options(self) -> dict[str, Any]:
         """The options that rebuild this family."""
         desired = self.desired
@@ -106,10 +211,7 @@ class CharacteristicObjective(BasisObjective):
         values = np.atleast_1d(np.asarray(self.desired, dtype=float))
         if values.size == 1:
             return np.full(len(space.dimension_names) if per_dim else 1, float(values[0]))
-        convert = getattr(space, "pose_to_characteristic", None)
-        if convert is None:
-            raise ConfigError(f"objective {self.name!r}: this model cannot take a pose as desired value")
-        return np.asarray(convert(self.characteristic, values), dtype=float)
+        return np.asarray(space.pose_to_characteristic(self.characteristic, values), dtype=float)
 
     def desired_values(self, basis: Basis, x: np.ndarray) -> np.ndarray:
         """``v(x)`` for one basis at phases ``x``, shape (len(x),)."""
@@ -120,25 +222,6 @@ class CharacteristicObjective(BasisObjective):
         curves = [self._space.expert_values(d, self.characteristic, basis.dim, x) for d in self._training]
         return np.mean(curves, axis=0)
 
-    def expert_value(
-        self,
-        basis: Basis,
-        space: CharacteristicSpace,
-        demo: Demonstration,
-        domain: tuple[float, float] | None = None,
-    ) -> float:
-        low, high = space.segment_domain(basis.segment, demo=demo, domain=domain)
-        nodes, weights = segment_quadrature(low, high)
-        if not weights.any():
-            return 0.0
-        residual = space.expert_values(demo, self.characteristic, basis.dim, nodes) - space.desired(basis, nodes)
-        return float(weights @ residual**2)
-
-    def model_quadratic(self, basis: Basis, space: CharacteristicSpace) -> tuple[np.ndarray, np.ndarray] | None:
-        if not self.model_side:
-            return None
-        low, high = space.segment_domain(basis.segment)
-        nodes, weights = segment_quadrature(low, high)
-        A, b = space.model_map(self.characteristic, basis.dim, nodes)
-        root = np.sqrt(weights)
-        return root[:, None] * A, root * (space.desired(basis, nodes) - b)
+    def expert_desired(self, basis: Basis, space: CharacteristicSpace, x: np.ndarray) -> np.ndarray:
+        """The space's tabulated desired value, the one the model side (the QP) uses."""
+        return space.desired(basis, x)

@@ -188,12 +188,17 @@ class Registry:
         return self._entries[kind][name]
 
     def create(self, kind: str, name: str, **options: Any) -> Any:
-        """An instance of ``name`` built with ``options`` (unknown options raise TypeError)."""
+        """An instance of ``name`` built with ``options``; it resolves other plugins through this registry.
+
+        Unknown options raise TypeError naming the plugin.
+        """
         cls = self.get(kind, name)
         try:
-            return cls(**options)
+            instance = cls(**options)
         except TypeError as error:
             raise TypeError(f"{kind} {name!r}: {error}") from error
+        instance.registry = self
+        return instance
 
     def record_failure(self, plugin: str, error: BaseException) -> LoadFailure:
         """Record (and warn about) a plugin that failed to import or register."""
@@ -210,12 +215,27 @@ class Registry:
 
     # -- plugin loading -------------------------------------------------------------
     def _register_plugin(self, plugin: Any, plugin_name: str, distribution: str, version: str, builtin: bool) -> None:
-        impl = getattr(plugin, "psmkit_register", None)
-        if impl is None:
-            return
+        """Register ``plugin`` with the plugin manager; pluggy calls its ``psmkit_register`` hook.
+
+        The hook is historic (:func:`load_registry` calls it once with this registry),
+        so pluggy calls each plugin's marked implementation as the plugin registers,
+        and what it adds is attributed to it. A function named ``psmkit_register``
+        without ``@psmkit.hookimpl`` is not a hook: it is not called, and a warning says so.
+        """
+        manager = self.plugin_manager
+        if manager is None:
+            raise PluginValidationError("this registry has no plugin manager; build it with psmkit.load_registry()")
         self._current = (plugin_name, distribution, version, builtin)
         try:
-            impl(registry=self)
+            manager.register(plugin, name=plugin_name)
+            unmarked = getattr(plugin, "psmkit_register", None)
+            if callable(unmarked) and not manager.get_hookcallers(plugin):
+                warnings.warn(
+                    f"psmkit plugin {plugin_name!r} defines psmkit_register without @psmkit.hookimpl; it is "
+                    "not a hook and registers nothing (mark it with @psmkit.hookimpl)",
+                    PluginLoadWarning,
+                    stacklevel=3,
+                )
         finally:
             self._current = ("<direct>", "", "", False)
 
@@ -253,11 +273,12 @@ def load_registry(
     manager = pluggy.PluginManager(hookspecs.PROJECT)
     manager.add_hookspecs(hookspecs)
     registry = Registry(manager)
+    # Historic: every plugin registered from now on has its hook called with this registry.
+    manager.hook.psmkit_register.call_historic(kwargs={"registry": registry})
     builtin_modules = set()
     for module_name in BUILTIN_PLUGINS:
         module = importlib.import_module(module_name)
         builtin_modules.add(module_name)
-        manager.register(module, name=module_name)
         registry._register_plugin(module, module_name, "psmkit", _own_version(), builtin=True)
     if autoload:
         for entry_point in metadata.entry_points(group=hookspecs.PROJECT):
@@ -266,18 +287,24 @@ def load_registry(
             distribution, version = _distribution_of(entry_point)
             try:
                 plugin = entry_point.load()
-                manager.register(plugin, name=entry_point.name)
                 registry._register_plugin(plugin, entry_point.name, distribution, version, builtin=False)
             except Exception as error:  # a broken plugin must not break unrelated runs
+                _forget(manager, entry_point.name)
                 registry._current = (entry_point.name, distribution, version, False)
                 registry.record_failure(entry_point.name, error)
                 registry._current = ("<direct>", "", "", False)
     for index, plugin in enumerate(plugins):
         plugin_name = getattr(plugin, "__name__", f"plugin{index}")
-        manager.register(plugin, name=plugin_name)
         registry._register_plugin(plugin, plugin_name, "", "", builtin=False)
     manager.check_pending()
     return registry
+
+
+def _forget(manager: pluggy.PluginManager, plugin_name: str) -> None:
+    """Unregister a plugin whose hook failed, so the manager does not list it as loaded."""
+    plugin = manager.get_plugin(plugin_name)
+    if plugin is not None:
+        manager.unregister(plugin)
 
 
 def _own_version() -> str:

@@ -263,7 +263,7 @@ def test_reproduce_under_robot_limits_prints_the_peak_to_limit_table(tmp_path, c
     arguments = ["reproduce", f"model_path={model_dir}", "demo_index=5", "constraints=robot_limits", "robot=arm4", run]
     assert main(arguments) == 0
     out = capsys.readouterr().out
-    assert "peak / limit on robot arm4 (verified on the rolled-out motion):" in out
+    assert "robot 'arm4': peak as a fraction of the limit (peak/limit), verified on the rolled-out motion" in out
     rows = [line for line in out.splitlines() if line.startswith(("shoulder_", "elbow_"))]
     assert [r.split()[0] for r in rows] == ["shoulder_abduction", "shoulder_flexion", "shoulder_int_rotation", "elbow_flexion"]
     fractions = [float(cell) for row in rows for cell in re.findall(r"(\d+\.\d+) \(", row)]

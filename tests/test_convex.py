@@ -147,13 +147,15 @@ def preset_models(scaption):
     out = {}
     for preset in PRESETS:
         trained = psmkit.train(therapist, learner=None, evaluator=None, objectives=objective_preset(preset))
-        out[preset] = trained.model.to_data()
+        out[preset] = (trained.model.to_data(), trained.model.families)
     return out
 
 
 def with_solver(data, solver: str, **options) -> PhaseSpaceModel:
-    arrays, meta = data
-    return PhaseSpaceModel.from_data(arrays, {**meta, "options": {**meta["options"], "solver": solver, **options}})
+    (arrays, meta), families = data
+    model = PhaseSpaceModel.from_data(arrays, {**meta, "options": {**meta["options"], "solver": solver, **options}})
+    model.restore_objectives(families)
+    return model
 
 
 @pytest.mark.parametrize("limited", [False, True], ids=["unconstrained", "phase_velocity_limit"])

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -11,6 +10,24 @@ import pytest
 import psmkit
 from psmkit import ConfigError, InfeasibleError, ModelFormatError
 from psmkit_plugins.dmp import DMPController, DMPModel
+from psmkit_plugins.robot_limits import RobotLimits
+
+
+class SpeedCap(psmkit.ConstraintSet):
+    """A constraint set honoured only the phase_speed way, with any max_phase_speed (even a bad one)."""
+
+    name = "speed_cap"
+    honoured_by = frozenset({"phase_speed"})
+
+    def __init__(self, v_max):
+        self.v_max = v_max
+
+    def build(self, space, context):
+        raise AssertionError("a model without a characteristic space never builds rows")
+
+    def max_phase_speed(self):
+        return self.v_max
+
 
 JOINTS = ("shoulder_abduction", "shoulder_flexion", "shoulder_int_rotation", "elbow_flexion")
 START = np.array([0.10, 0.05, 0.00, 0.20])
@@ -161,7 +178,7 @@ def test_phase_velocity_limit_already_met_changes_nothing(model, demos):
     start = demos[0].q_smooth[0]
     free = model.reproduce(start)
     loose = model.reproduce(
-        start, constraints=[SimpleNamespace(name="phase_velocity_limit", v_max=100.0)]
+        start, constraints=[SpeedCap(100.0)]
     )
     assert np.array_equal(free.q, loose.q)
     assert loose.info["time_scaling"] == 1.0
@@ -173,7 +190,7 @@ def test_limits_that_need_too_much_slowing_are_infeasible(demos):
     with pytest.raises(InfeasibleError, match="max_time_scaling = 2"):
         model.reproduce(
             demos[0].q_smooth[0],
-            constraints=[SimpleNamespace(name="phase_velocity_limit", v_max=0.1)],
+            constraints=[SpeedCap(0.1)],
         )
 
 
@@ -183,23 +200,23 @@ def test_a_start_velocity_above_the_limit_is_infeasible(model, demos):
         model.reproduce(
             demos[0].q_smooth[0],
             start_velocity=fast,
-            constraints=[SimpleNamespace(name="phase_velocity_limit", v_max=1.0)],
+            constraints=[SpeedCap(1.0)],
         )
 
 
 def test_other_constraint_sets_are_refused_by_name(model, demos):
     with pytest.raises(
         ConfigError,
-        match="'robot_limits' is not supported; the dmp model supports only phase_velocity_limit",
+        match="model 'dmp' cannot honour constraint set 'robot_limits': the set is met through path_rows .* 'dmp' supports phase_speed",
     ):
-        model.reproduce(demos[0].q_smooth[0], constraints=[SimpleNamespace(name="robot_limits")])
+        model.reproduce(demos[0].q_smooth[0], constraints=[RobotLimits()])
 
 
 def test_bad_phase_velocity_limit_value(model, demos):
-    with pytest.raises(ConfigError, match="needs a positive v_max"):
+    with pytest.raises(ConfigError, match="needs a positive max_phase_speed"):
         model.reproduce(
             demos[0].q_smooth[0],
-            constraints=[SimpleNamespace(name="phase_velocity_limit", v_max=-1)],
+            constraints=[SpeedCap(-1)],
         )
 
 

@@ -154,7 +154,7 @@ def test_round_trip(demos):
     probe = minimum_jerk_demo(15, goal_scale=0.9, label="correct")
     a, b = evaluator.score(probe), restored.score(probe)
     assert a.penalty == b.penalty and a.breakdown == b.breakdown
-    assert restored.options() == evaluator.options()
+    assert restored.options == evaluator.options
     with pytest.raises(ModelFormatError, match="data version 2 is not supported"):
         DTWEvaluator.from_data(arrays, {**meta, "data_version": 2})
     with pytest.raises(ModelFormatError, match=r"lacks arrays \['reference_2'\]"):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import warnings
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -22,6 +21,23 @@ from psmkit_plugins.gmm import (
     fit_time_gmm,
     time_normalised_samples,
 )
+from psmkit_plugins.robot_limits import RobotLimits
+
+
+class SpeedCap(psmkit.ConstraintSet):
+    """A constraint set honoured only the phase_speed way, with any max_phase_speed (even a bad one)."""
+
+    name = "speed_cap"
+    honoured_by = frozenset({"phase_speed"})
+
+    def __init__(self, v_max):
+        self.v_max = v_max
+
+    def build(self, space, context):
+        raise AssertionError("a model without a characteristic space never builds rows")
+
+    def max_phase_speed(self):
+        return self.v_max
 
 
 @pytest.fixture(scope="module")
@@ -168,7 +184,7 @@ def test_phase_velocity_limit_qp(model, demos):
     assert "QP closest to the GMR mean" in limited.info["note"]
     assert np.allclose(limited.q[0], free.q[0]) and np.allclose(limited.q[-1], free.q[-1])
     loose = model.reproduce(
-        demos[0].q_smooth[0], constraints=[SimpleNamespace(name="phase_velocity_limit", v_max=50.0)]
+        demos[0].q_smooth[0], constraints=[SpeedCap(50.0)]
     )
     assert np.array_equal(loose.q, free.q) and "already respected" in loose.info["note"]
 
@@ -178,19 +194,19 @@ def test_phase_velocity_limit_that_needs_too_much_stretch_is_infeasible(demos):
     with pytest.raises(InfeasibleError, match="max_time_scaling = 1.2"):
         model.reproduce(
             demos[0].q_smooth[0],
-            constraints=[SimpleNamespace(name="phase_velocity_limit", v_max=0.3)],
+            constraints=[SpeedCap(0.3)],
         )
 
 
 def test_other_constraint_sets_are_refused(model):
     with pytest.raises(
         ConfigError,
-        match="'robot_limits' is not supported; the gmm model supports only phase_velocity_limit",
+        match="model 'gmm' cannot honour constraint set 'robot_limits': the set is met through path_rows .* 'gmm' supports phase_speed",
     ):
-        model.reproduce(START, constraints=[SimpleNamespace(name="robot_limits")])
-    with pytest.raises(ConfigError, match="needs a positive v_max"):
+        model.reproduce(START, constraints=[RobotLimits()])
+    with pytest.raises(ConfigError, match="needs a positive max_phase_speed"):
         model.reproduce(
-            START, constraints=[SimpleNamespace(name="phase_velocity_limit", v_max=None)]
+            START, constraints=[SpeedCap(None)]
         )
 
 

@@ -29,7 +29,7 @@ def test_the_api_and_the_plain_commands_work_with_hydra_blocked():
             raise SystemExit("the block did not work")
         except ImportError:
             pass
-        import psmkit, psmkit.runconfig, psmkit.experiments
+        import psmkit, psmkit.runconfig, psmkit.job
         from psmkit.cli import main
         registry = psmkit.load_registry()
         assert registry.failures == [], registry.failures

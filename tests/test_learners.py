@@ -61,7 +61,8 @@ def test_reference_learner_is_pinned_degenerate_and_its_ratio_undefined_at_the_l
     assert start == pytest.approx(-48.2, abs=0.1)
     assert abs(f) < 1e-3 and abs(f) < 1e-5 * abs(start)
     assert learned.record[-1]["objective"] == pytest.approx(f, abs=1e-9)
-    assert learned.weights.max() == 1.0 and learned.weights.sum() == pytest.approx(5.5, abs=0.5)
+    # the weight sum moves with 1e-16 changes in the expert values (5.5 and 6.0 measured): degenerate
+    assert learned.weights.max() == 1.0 and 4.0 <= learned.weights.sum() <= 8.0
     # many weights exactly 0; which and how many is not unique at a degenerate optimum
     # (25 and 33 measured, moving with 1e-10 changes in the expert curves)
     assert 15 <= int(np.sum(learned.weights <= 1e-12)) <= 45
@@ -111,12 +112,16 @@ def test_uniform_is_the_inverse_expert_mean(table1):
 def test_consistency_is_the_shrunk_leave_one_out_spread():
     """DESIGN.md section 5: spread = mean leave-one-out value, shrunk halfway to its group's mean."""
 
-    class Fake:
+    class Fake(psmkit.WeightLearningProblem):
         basis_names = ("a[0]", "a[1]", "b[0]")
         groups = ("a", "a", "b")
         expert_values = np.ones((3, 3))
         model_side = np.ones(3, dtype=bool)
         n_demonstrations = 3
+        capabilities = frozenset({"leave_one_out"})
+
+        def solve_inner(self, weights, demo_index):
+            raise AssertionError("consistency solves nothing")
 
         def leave_one_out_values(self):
             return np.array([[1.0, 3.0, 2.0], [1.0, 3.0, 2.0], [1.0, 3.0, 2.0]])

@@ -184,7 +184,7 @@ def test_presets_build_one_basis_per_segment_and_dimension(fitted, therapist, pr
     if "discomfort[lateral_2][0]" in groups:
         assert groups["discomfort[lateral_2][0]"] == "position"
     for family, spec in zip(families, specs):
-        assert family.options() == {"desired": spec["desired"]}
+        assert family.options == {"desired": spec["desired"]}
 
 
 def test_evaluation_only_family_has_no_model_side(fitted, therapist):

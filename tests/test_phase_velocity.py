@@ -24,12 +24,14 @@ def shoulder_press():
     therapist = psmkit.training_set(demos)
     trained = psmkit.train(therapist, learner=None, evaluator=None)
     demo = therapist[0]
-    return trained.model.to_data(), demo.q_smooth[0], demo.q_smooth[-1]
+    return (trained.model.to_data(), trained.model.families), demo.q_smooth[0], demo.q_smooth[-1]
 
 
 def model_with(data, **options) -> PhaseSpaceModel:
-    arrays, meta = data
-    return PhaseSpaceModel.from_data(arrays, {**meta, "options": {**meta["options"], **options}})
+    (arrays, meta), families = data
+    model = PhaseSpaceModel.from_data(arrays, {**meta, "options": {**meta["options"], **options}})
+    model.restore_objectives(families)
+    return model
 
 
 def phase_speed(model: PhaseSpaceModel, trajectory) -> np.ndarray:
@@ -127,5 +129,5 @@ def test_v_max_must_be_a_positive_speed(v_max):
 
 def test_registered_with_the_reference_default():
     limit = psmkit.load_registry().create("constraint", "phase_velocity_limit")
-    assert limit.max_phase_speed == pytest.approx(V_MAX)
+    assert limit.max_phase_speed() == pytest.approx(V_MAX)
     assert repr(limit) == "PhaseVelocityLimit(v_max=1.414 rad/s)"

@@ -66,7 +66,7 @@ def preset_models():
     out = {}
     for preset in PRESETS:
         model = psmkit.train(therapist, learner=None, evaluator=None, objectives=objective_preset(preset)).model
-        out[preset] = (model.to_data(), therapist[0])
+        out[preset] = (model.to_data(), therapist[0], model.families)
     return out
 
 
@@ -85,8 +85,9 @@ def side_values(plan: PSMPlan, segment: int, tau: float) -> np.ndarray:
 @pytest.mark.parametrize("solver", sorted(SOLVERS))
 @pytest.mark.parametrize("preset", PRESETS)
 def test_solved_plan_is_continuous_at_every_interior_cut(preset_models, preset, solver):
-    (arrays, meta), demo = preset_models[preset]
+    (arrays, meta), demo, families = preset_models[preset]
     model = PhaseSpaceModel.from_data(arrays, {**meta, "options": {**meta["options"], "solver": solver}})
+    model.restore_objectives(families)
     plan = model.plan(demo.q_smooth[0], demo.q_smooth[-1])
     for j, cut in enumerate(plan.cut_points[1:-1]):
         gap = side_values(plan, j, 1.0) - side_values(plan, j + 1, 0.0)

@@ -105,7 +105,7 @@ def test_create_passes_options_and_names_the_plugin_on_bad_ones():
     [
         (dict, "objective", r"registered as a objective must subclass psmkit.BasisObjective"),
         (AlphaObjective, "model", r"registered as a model must subclass psmkit.TrajectoryModel"),
-        (AbstractObjective, "objective", r"AbstractObjective leaves abstract methods unimplemented: \['expert_value', 'fit'\]"),
+        (AbstractObjective, "objective", r"AbstractObjective leaves abstract methods unimplemented: \['fit'\]"),
         (type("BadName", (AlphaObjective,), {"name": "Bad-Name"}), "objective", r"needs a class attribute name in snake_case, got 'Bad-Name'"),
         (type("NoName", (AlphaObjective,), {"name": ""}), "objective", r"snake_case, got ''"),
         (AlphaObjective, "gadget", r"unknown plugin kind 'gadget'"),
@@ -135,6 +135,7 @@ class LineSpace(CharacteristicSpace):
 
     cut_points = np.array([0.0, 1.0, 2.0])
     dimension_names = ()
+    n_params = 2
 
     def characteristics(self):
         return {"kinetic_energy": False}

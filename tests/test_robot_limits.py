@@ -8,7 +8,7 @@ import pytest
 import psmkit
 from psmkit.errors import InfeasibleError
 from psmkit_plugins.psm import PSMController
-from psmkit_plugins.robot_limits import KINDS, RobotLimits, format_limit_table, limit_report
+from psmkit_plugins.robot_limits import KINDS, RobotLimits, limit_report
 from psmkit_plugins.robot_model import ROBOTS, JointRangeError, load_robot
 
 ROBOT_NAMES = ("arm4", "panda")
@@ -42,7 +42,7 @@ def _tight(setup, robot, kind):
     model = load_robot(robot, free.joint_names)
     off = {k: False for k in ("position", *TIMING_KINDS) if k != kind}
     if kind != "torque":
-        peak = max(limit_report(free, model, kinds=(kind,))["fractions"][j][kind] for j in model.joint_names)
+        peak = max(limit_report(free, model, kinds=(kind,)).fractions[j][kind] for j in model.joint_names)
         return {"robot": robot, f"{kind}_scale": 0.5 * peak, **off}
     total = np.abs(model.inverse_dynamics(free.q, free.qd, free.qdd)).max(0) / model.torque_limit
     gravity = np.abs(model.gravity(free.q)).max(0) / model.torque_limit
@@ -112,8 +112,9 @@ def test_all_limits_together_on_the_shipped_arm(setup):
     limited = _reproduce(setup, robot=ROBOTS["arm4"], velocity_scale=0.6, acceleration_scale=0.6)
     assert limited.info["settled"]
     assert max(v for per in limited.info["limit_fractions"].values() for v in per.values()) <= 1.01
-    table = format_limit_table(limited)
+    table = limited.info["verification"]["robot_limits"].table()
     assert "shoulder_abduction" in table and "torque [N m]" in table and "robot 'arm4'" in table
+    assert "margin" in table
 
 
 def test_torque_rows_are_rnea_along_the_path(setup):
@@ -123,7 +124,10 @@ def test_torque_rows_are_rnea_along_the_path(setup):
     limits = RobotLimits("panda", position=False, velocity=False, acceleration=False)
     robot = limits.robot_for(trained.joint_names)
     grid = np.linspace(plan.x_start, plan.x_goal, 7)[1:]
-    context = {"model": trained.model, "grid": grid, "path": plan.joint_path, "phase_axes": plan.V}
+    context = {
+        "model": trained.model, "grid": grid, "path": plan.joint_path, "phase_axes": plan.V,
+        "x_range": (plan.x_start, plan.x_goal),
+    }
     rows = limits.build(plan.space, context)
     assert rows.A.shape == (4 * 7, plan.p.size)  # four joints at x_start and the six grid phases
     torque = rows.A @ plan.p - rows.upper + robot.torque_limit.repeat(7) * 0.98
@@ -166,8 +170,8 @@ def test_start_outside_the_range_is_refused(setup):
 def test_limit_report_of_any_trajectory(setup):
     free = setup[2]
     report = limit_report(free, "ur5")
-    assert report["robot"] == "ur5" and set(report["fractions"]) == set(free.joint_names)
-    entry = report["peaks"]["shoulder_abduction"]["velocity"]
+    assert report.robot == "ur5" and set(report.fractions) == set(free.joint_names)
+    entry = report.peaks["shoulder_abduction"]["velocity"]
     assert entry["fraction"] == pytest.approx(abs(entry["peak"]) / entry["limit"])
     assert entry["peak"] == pytest.approx(free.qd[np.argmax(np.abs(free.qd[:, 0])), 0])
 

@@ -16,6 +16,9 @@ experiment:
   positive_label: erroneous
   save_models: true
   figures: true
+  # the feedback figure explains the worst erroneous execution whose metadata match
+  # this (the built-in set labels its errors; null: the worst erroneous execution)
+  feedback_example: {error: path_drift}
   reproduction:
     baselines: [dmp, gmm]
     # correct demonstrations reproduced per exercise (null: all of them)

@@ -18,8 +18,8 @@ from psmkit.interfaces import (
     LearnedWeights,
     LinearConstraints,
     TrajectoryModel,
+    check_constraint_support,
 )
-from psmkit.objectives import segment_quadrature
 from psmkit.phase import PhaseTransform
 from psmkit_plugins.psm.controller import PSMController, rollout
 from psmkit_plugins.psm.plan import PSMPlan
@@ -37,6 +37,8 @@ class PhaseSpaceModel(TrajectoryModel):
     """The Phase Space Model (see the module docstring for the options)."""
 
     name = "psm"
+    constraint_support = frozenset({"rows", "path_rows", "phase_speed"})
+    default_evaluator = "psm_penalty"
 
     def __init__(
         self,
@@ -71,6 +73,10 @@ class PhaseSpaceModel(TrajectoryModel):
         )
         self.space: PSMSpace | None = None
         self.bases: list[Basis] = []
+        #: The objective families, and for each basis the index of its family.
+        self.families: list[BasisObjective] = []
+        self.basis_families: list[int] = []
+        self._recorded_families: list[str] = []
         self.weights: np.ndarray | None = None
         self.weights_learner = ""
         self.mean_goal: np.ndarray | None = None
@@ -106,6 +112,8 @@ class PhaseSpaceModel(TrajectoryModel):
         if not objectives:
             raise ConfigError("the psm needs at least one basis objective")
         pairs = [(family, basis) for family in objectives for basis in family.fit(space, demos)]
+        self.families = list(objectives)
+        self.basis_families = [next(i for i, f in enumerate(objectives) if f is family) for family, _ in pairs]
         names = [b.name for _, b in pairs]
         if len(set(names)) != len(names):
             raise ConfigError("two objective families produce bases with the same name; list each objective once")
@@ -114,7 +122,6 @@ class PhaseSpaceModel(TrajectoryModel):
         timing = [b.name for _, b in pairs if b.characteristic in ("effort", "kinetic_energy")]
         space.set_desired(grid, tables, timing)
         self.bases = [b for _, b in pairs]
-        self._families = pairs
         # where the timing targets come from: the range a reproduction from a training
         # demonstration's first to its last sample spans (rest included)
         self.reference_phase_range = (
@@ -125,6 +132,35 @@ class PhaseSpaceModel(TrajectoryModel):
         self.weights = problem.normalising_weights()
         self.weights_learner = "normalised"
         return problem
+
+    def restore_objectives(self, objectives: Sequence[BasisObjective]) -> None:
+        names = [f.name for f in objectives]
+        recorded = [f.name for f in self.families] if self.families else self._recorded_families
+        if not recorded:
+            # A model saved before families were recorded: each basis is named after its family.
+            self.basis_families = [self._family_by_prefix(b.name, names) for b in self.bases]
+            recorded = names
+        if names != recorded:
+            raise ConfigError(
+                f"the psm was trained with the objective families {recorded}; restoring {names} would "
+                "change the QP it plans with"
+            )
+        self.families = list(objectives)
+
+    @staticmethod
+    def _family_by_prefix(basis_name: str, names: Sequence[str]) -> int:
+        prefix = basis_name.split("[", 1)[0]
+        if prefix not in names:
+            raise ConfigError(f"basis {basis_name!r} belongs to none of the objective families {list(names)}")
+        return list(names).index(prefix)
+
+    def _family_of(self, index: int) -> BasisObjective:
+        if not self.families:
+            raise ConfigError(
+                "the psm plans with its objective families' model_quadratic: restore them with "
+                "restore_objectives (psmkit.load_model does) or train it with psmkit.train"
+            )
+        return self.families[self.basis_families[index]]
 
     def set_weights(self, weights: LearnedWeights) -> None:
         index = {b.name: k for k, b in enumerate(self.bases)}
@@ -161,13 +197,14 @@ class PhaseSpaceModel(TrajectoryModel):
         """C2 continuity, start (and goal) state and ``xdot^2 >= min_energy`` at the phases ``positivity``."""
         context = space.context
         P, S, order = space.n_params, space.n_segments, space.order
-        rows, lower, upper, labels = [], [], [], []
+        rows, lower, upper, labels, phases = [], [], [], [], []
 
-        def add(row: np.ndarray, low: float, high: float, label: str) -> None:
+        def add(row: np.ndarray, low: float, high: float, label: str, phase: float = np.nan) -> None:
             rows.append(row)
             lower.append(low)
             upper.append(high)
             labels.append(label)
+            phases.append(phase)
 
         derivatives = min(order - 1, 2)
         widths = np.diff(space.cut_points)
@@ -217,11 +254,13 @@ class PhaseSpaceModel(TrajectoryModel):
             floor = np.minimum(floor[: positivity.size], goal_energy + 2.0 * eps * (context.x_goal - positivity))
         A, b = space.model_map("kinetic_energy", None, positivity)
         for row, offset, xk, low in zip(A, b, positivity, floor):
-            add(row, low - offset, np.inf, f"xdot^2 >= {low:.3g} at x={xk:.6g}")
+            add(row, low - offset, np.inf, f"xdot^2 >= {low:.3g} at x={xk:.6g}", xk)
         if context.energy_start < eps:
             A, _ = space.model_map("effort", None, x0)
             add(A[0], eps, np.inf, "u > 0 at a start at rest")
-        return LinearConstraints(np.array(rows).reshape(-1, P), np.array(lower), np.array(upper), labels, "structural")
+        return LinearConstraints(
+            np.array(rows).reshape(-1, P), np.array(lower), np.array(upper), labels, "structural", np.array(phases)
+        )
 
     def phase_grid(self, space: PSMSpace, per_segment: int) -> np.ndarray:
         """Phases strictly after the start where grid inequalities are imposed, shape (m,)."""
@@ -235,16 +274,19 @@ class PhaseSpaceModel(TrajectoryModel):
         return grid[grid > context.x_start]
 
     def terms(self, space: PSMSpace) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[int]]:
-        """(L, r) of every model-side basis in this context, and their indices."""
+        """(L, r) of every model-side basis in this context, from its family's ``model_quadratic``,
+        and their indices."""
         out, index = [], []
         for k, basis in enumerate(self.bases):
             if not basis.model_side:
                 continue
-            low, high = space.segment_domain(basis.segment)
-            nodes, weights = segment_quadrature(low, high)
-            A, b = space.model_map(basis.characteristic, basis.dim, nodes)
-            root = np.sqrt(weights)
-            out.append((root[:, None] * A, root * (space.desired(basis, nodes) - b)))
+            family = self._family_of(k)
+            quadratic = family.model_quadratic(basis, space)
+            if quadratic is None:
+                raise ConfigError(
+                    f"objective {family.name!r} gave no model_quadratic for its model-side basis {basis.name!r}"
+                )
+            out.append(quadratic)
             index.append(k)
         return out, index
 
@@ -281,8 +323,8 @@ class PhaseSpaceModel(TrajectoryModel):
         bound = self.bind(start, start_velocity, x_goal)
         if self.options["map_timing_targets"]:
             bound = bound.with_reference_range(*self.reference_phase_range)
-        speed_limits = [getattr(c, "max_phase_speed", None) for c in constraints]
-        speed_limits = [v for v in speed_limits if v is not None]
+        check_constraint_support(self, constraints)
+        speed_limits = [v for v in (c.max_phase_speed() for c in constraints) if v is not None]
         scale = 1.0
         if speed_limits:
             grid = np.linspace(bound.context.x_start, bound.context.x_goal, 400)
@@ -300,13 +342,16 @@ class PhaseSpaceModel(TrajectoryModel):
         weight_values = self.weights if weights is None else np.asarray(weights, dtype=float)
         info: dict[str, Any] = {"constraints": [c.name for c in constraints], "timing_scale": scale}
         states = (start, start_velocity, goal, goal_velocity)
-        base = {"model": self, "start": start, "goal": goal, "phase_axes": space.transform.V}
+        base = {
+            "model": self, "start": start, "goal": goal, "phase_axes": space.transform.V,
+            "x_range": (bound.context.x_start, bound.context.x_goal), "start_energy": bound.context.energy_start,
+        }
         began = time.perf_counter()
         # Stage 1, shape: structural rows, every path-free row (sets that need the path give
         # their shape rows only). Shape and timing decouple, so this fixes the lateral block.
         p, solution, sets = self._solve_refined(bound, weight_values, constraints, base, states, context_text)
         info["stages"] = ["shape"]
-        path_sets = [c for c in constraints if getattr(c, "needs_path", False)]
+        path_sets = [c for c in constraints if c.needs_path]
         if path_sets:
             # Stage 2, timing: with the path fixed, rows that need it (joint speed, acceleration,
             # torque) are linear in the timing block. Scale the timing targets first so a binding
@@ -314,10 +359,13 @@ class PhaseSpaceModel(TrajectoryModel):
             shape_plan = PSMPlan(bound, p, {})
             timing_context = {**base, "plan": shape_plan, "path": shape_plan.joint_path}
             fine = self.phase_grid(bound, self.options["verify_points"])
-            stretch = min(
-                (float(c.timing_scale(shape_plan, {**timing_context, "grid": fine})) for c in path_sets if hasattr(c, "timing_scale")),
-                default=1.0,
-            )
+            grid = np.unique(np.concatenate([[shape_plan.x_start], fine]))
+            planned = {
+                "grid": grid,
+                "energy": np.maximum([shape_plan.energy(float(x)) for x in grid], 0.0),
+                "effort": np.array([shape_plan.effort(float(x)) for x in grid]),
+            }
+            stretch = min((float(c.timing_scale({**timing_context, **planned})) for c in path_sets), default=1.0)
             stretch = min(max(stretch, 0.0), 1.0)
             info["limit_timing_scale"] = stretch
             violated = self._violations(bound, p, fine, *states, constraints, timing_context)
@@ -332,7 +380,8 @@ class PhaseSpaceModel(TrajectoryModel):
                 )
                 info["stages"].append("timing")
         plan = PSMPlan(bound, p, info)
-        bounds = [c.terminal_limits(plan.goal_pose if goal is None else goal, self.joint_names) for c in constraints if hasattr(c, "terminal_limits")]
+        end_pose = plan.goal_pose if goal is None else goal
+        bounds = [b for b in (c.terminal_limits(end_pose, self.joint_names) for c in constraints) if b is not None]
         if bounds:
             info["terminal_limits"] = {k: np.min([b[k] for b in bounds], axis=0) for k in ("velocity", "acceleration")}
         info.update(solve_time=time.perf_counter() - began, objective=solution.objective, qp_rows=int(sum(s.A.shape[0] for s in sets)))
@@ -379,7 +428,7 @@ class PhaseSpaceModel(TrajectoryModel):
             grid = np.unique(np.concatenate([self.phase_grid(bound, per_segment), extra]))
             structural = self.structural_constraints(bound, *states, grid)
             sets = [structural] + [
-                c.build(bound, {**context, "grid": lazy if getattr(c, "needs_path", False) else grid})
+                c.build(bound, {**context, "grid": lazy if c.needs_path else grid})
                 for c in constraints
             ]
             blocks = sets if fixed is None else [restrict_rows(b, free, *fixed) for b in sets]
@@ -393,10 +442,10 @@ class PhaseSpaceModel(TrajectoryModel):
                 p[free] = solution.p
                 p[fixed[0]] = fixed[1]
             fine = self.phase_grid(bound, self.options["verify_points"])
-            plain = [c for c in constraints if not getattr(c, "needs_path", False)]
+            plain = [c for c in constraints if not c.needs_path]
             violated = self._violations(bound, p, fine, *states, plain, context)
             cuts = worst_phases(
-                [c.build(bound, {**context, "grid": fine}) for c in constraints if getattr(c, "needs_path", False)], p, fine
+                [c.build(bound, {**context, "grid": fine}) for c in constraints if c.needs_path], p, fine
             )
             if violated.size == 0 and cuts.size == 0:
                 return p, solution, sets
@@ -415,12 +464,9 @@ class PhaseSpaceModel(TrajectoryModel):
             value = block.A @ p
             scale = 1e-6 * np.maximum(1.0, np.abs(np.where(np.isfinite(block.upper), block.upper, block.lower)))
             over = (value > block.upper + scale) | (value < block.lower - scale)
-            for row in np.flatnonzero(over):
-                label = block.labels[row]
-                if "x=" in label:
-                    # Labels round x for reading; refine at the fine-grid phase itself.
-                    shown = float(label.rsplit("x=", 1)[1].split()[0])
-                    bad.append(float(fine[np.argmin(np.abs(fine - shown))]))
+            for phase in block.phases[over]:
+                if np.isfinite(phase):
+                    bad.append(float(fine[np.argmin(np.abs(fine - phase))]))
         return np.unique(np.array(bad))
 
     @staticmethod
@@ -464,13 +510,11 @@ class PhaseSpaceModel(TrajectoryModel):
         # Constraint sets that can check a rollout (robot_limits: Pinocchio on q, qd, qdd, rnea
         # torques) verify the whole motion, terminal law included.
         for constraint in constraints:
-            verify = getattr(constraint, "verify", None)
-            if verify is not None:
-                report = verify(trajectory)
+            report = constraint.verify(trajectory)
+            if report is not None:
                 info.setdefault("verification", {})[constraint.name] = report
-                info["limit_report"] = report
                 fractions = info.setdefault("limit_fractions", {})
-                for joint, per in report["fractions"].items():
+                for joint, per in report.fractions.items():
                     for kind, value in per.items():
                         fractions.setdefault(joint, {})[kind] = max(value, fractions.get(joint, {}).get(kind, 0.0))
         return trajectory
@@ -491,10 +535,11 @@ class PhaseSpaceModel(TrajectoryModel):
             "reference_phase_range": list(self.reference_phase_range),
             "weights_learner": self.weights_learner,
             "timing_bases": sorted(space._timing_scaled),
+            "families": [f.name for f in self.families] or list(self._recorded_families),
             "bases": [
                 {"name": b.name, "group": b.group, "characteristic": b.characteristic, "segment": b.segment,
-                 "dim": b.dim, "model_side": b.model_side}
-                for b in self.bases
+                 "dim": b.dim, "model_side": b.model_side, "family": family}
+                for b, family in zip(self.bases, self.basis_families)
             ],
         }
         return arrays, meta
@@ -508,7 +553,9 @@ class PhaseSpaceModel(TrajectoryModel):
         model.mean_goal = arrays["mean_goal"]
         model.mean_goal_phase = float(meta["mean_goal_phase"])
         model.reference_phase_range = tuple(meta.get("reference_phase_range", (transform.cut_points[0], model.mean_goal_phase)))
-        model.bases = [Basis(**b) for b in meta["bases"]]
+        model.bases = [Basis(**{k: v for k, v in b.items() if k != "family"}) for b in meta["bases"]]
+        model._recorded_families = list(meta.get("families", []))
+        model.basis_families = [int(b.get("family", 0)) for b in meta["bases"]]
         model.weights_learner = meta.get("weights_learner", "")
         if model.bases:
             model.weights = arrays["weights"]

@@ -87,7 +87,7 @@ import numpy as np
 import psmkit
 from psmkit.errors import ConfigError, PhaseMonotonicityError, TooFewSamplesError
 from psmkit.feedback import Finding, feedback, flagged_interval, learn_thresholds
-from psmkit_plugins.grading_families import phase_profile
+from psmkit.objectives import basis_integrals, shrunk_spread
 
 __all__ = ["PSMPenalty", "DEFAULT_GROUPS", "DEFAULT_FAMILIES"]
 
@@ -112,8 +112,6 @@ _DOMAINS = ("union", "own")
 _AGGREGATIONS = ("log_mean", "log_groups", "sum")
 _WEIGHTS = ("consistency", "model")
 _REFERENCES = ("expert", "model")
-#: Gauss-Legendre nodes per integration interval.
-_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
 #: Points of the desired-value tables, spanning the cut points and half the range beyond each end.
 _TABLE_POINTS = 401
 _LATERAL_GROUPS = ("position", "direction", "curvature")
@@ -206,31 +204,34 @@ class PSMPenalty(psmkit.Evaluator):
             "thresholds": dict(thresholds or {}), "curve_points": int(curve_points), "max_messages": int(max_messages),
         }
         self.model: Any = None
+        self._families: list[psmkit.BasisObjective] | None = None
         self._fitted = False
         self._static: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
     # -- fitting ------------------------------------------------------------------------
-    def _require_model(self, model: Any) -> Any:
-        space = model.characteristic_space() if model is not None else None
-        if space is None or not getattr(model, "bases", None):
-            raise ConfigError(
+    def supports_model(self, model: Any) -> str | None:
+        if model is None or model.characteristic_space() is None or not getattr(model, "bases", None):
+            return (
                 "psm_penalty grades with a trained model's characteristic space and bases (the psm): "
                 "pass the model trained with objectives, e.g. psmkit.train(demos) with model psm"
             )
-        return space
+        return None
 
-    def _make_families(self, space: Any, demos: Sequence[psmkit.Demonstration] | None) -> None:
-        registry = psmkit.load_registry()
-        self.families = []
-        for spec in self.options["families"]:
-            name, options = _family_spec(spec)
-            family = registry.create("objective", name, **options)
-            if not hasattr(family, "distributed"):
-                raise ConfigError(
-                    f"psm_penalty: objective {name!r} is not an evaluation-only family (it lacks the "
-                    "distributed/values/value protocol of psmkit_plugins.grading_families)"
-                )
-            self.families.append(family)
+    def _require_model(self, model: Any) -> Any:
+        reason = self.supports_model(model)
+        if reason is not None:
+            raise ConfigError(reason)
+        return model.characteristic_space()
+
+    @property
+    def families(self) -> list[psmkit.BasisObjective]:
+        """The evaluation-only families, resolved by name through the registry that created this evaluator."""
+        if self._families is None:
+            registry = self.require_registry()
+            self._families = [
+                registry.create("objective", name, **options) for name, options in map(_family_spec, self.options["families"])
+            ]
+        return self._families
 
     def fit(self, demos: Sequence[psmkit.Demonstration], model: Any = None) -> PSMPenalty:
         space = self._require_model(model)
@@ -239,7 +240,7 @@ class PSMPenalty(psmkit.Evaluator):
             raise ConfigError("psm_penalty needs at least 2 training demonstrations (for the therapist's spread)")
         self.model = model
         self.space = space
-        self._make_families(space, demos)
+        self._families = None
         self.joint_names = tuple(model.joint_names)
         # Distributed characteristics (keys) and the bases on them.
         self.keys: list[tuple[int, str, int | None]] = []  # (source, characteristic, dim)
@@ -292,12 +293,7 @@ class PSMPenalty(psmkit.Evaluator):
                 ),
                 scalar_desired=np.delete(scalars, d, axis=0).mean(axis=0),
             )
-        raw = loo.mean(axis=0)
-        groups = np.array([e.group for e in entries])
-        spread = raw.copy()
-        for group in set(groups):
-            members = groups == group
-            spread[members] = (1 - self.options["shrinkage"]) * raw[members] + self.options["shrinkage"] * raw[members].mean()
+        spread = shrunk_spread(loo, [e.group for e in entries], self.options["shrinkage"])
         self.spread = self._floored(spread, demos)
         self.scale = self._weight_scale(model)
         if self.options["mode"] == "ratio":
@@ -483,19 +479,9 @@ class PSMPenalty(psmkit.Evaluator):
                 values[[i for i, _ in members]] = np.nan
                 continue
             pieces = [self._intervals(e.segment, domain, breaks) for _, e in members]
-            nodes, weights, owner = [], [], []
-            for position, intervals in enumerate(pieces):
-                for low, high in intervals:
-                    half = 0.5 * (high - low)
-                    nodes.append(low + half * (_GL_NODES + 1.0))
-                    weights.append(half * _GL_WEIGHTS)
-                    owner.append(np.full(_GL_NODES.size, position))
-            if not nodes:
-                continue
-            x = np.concatenate(nodes)
-            residual = self._values(key, demo, x) - desired(key, x)
-            sums = np.bincount(np.concatenate(owner), np.concatenate(weights) * residual**2, minlength=len(members))
-            values[[i for i, _ in members]] = sums
+            values[[i for i, _ in members]] = basis_integrals(
+                lambda x, key=key: self._values(key, demo, x) - desired(key, x), pieces
+            )
         scalar_desired = self.scalar_means if scalar_desired is None else scalar_desired
         for position, (index, entry) in enumerate(zip(self._scalar_positions, self._scalar_entries)):
             if entry.source in skip:
@@ -599,7 +585,7 @@ class PSMPenalty(psmkit.Evaluator):
         if demo in self._static:
             time = np.full(x.shape, float(demo.t[0]))
         else:
-            profile = phase_profile(self.space, demo)
+            profile = self.space.profile(demo)
             phase, keep = np.unique(profile.x, return_index=True)
             time = np.interp(x, phase, profile.t[keep])
         return {
@@ -700,7 +686,6 @@ class PSMPenalty(psmkit.Evaluator):
         space = evaluator._require_model(model)
         evaluator.model = model
         evaluator.space = space
-        evaluator._make_families(space, None)
         evaluator.joint_names = tuple(meta["joint_names"])
         evaluator.keys = [(int(s), str(c), None if d is None else int(d)) for s, c, d in meta["keys"]]
         evaluator.entries = [_Entry(**e) for e in meta["entries"]]

@@ -33,11 +33,7 @@ def restrict_rows(block: LinearConstraints, free: np.ndarray, columns: np.ndarra
     empty = ~np.any(A != 0, axis=1)
     holds = (lower <= tolerance) & (upper >= -tolerance)
     keep = ~(empty & holds)
-    select = getattr(block, "select", None)
-    if select is None:
-        labels = [label for label, k in zip(block.labels, keep) if k]
-        return LinearConstraints(A[keep], lower[keep], upper[keep], labels, block.source)
-    return replace(select(keep), A=A[keep], lower=lower[keep], upper=upper[keep])
+    return replace(block.select(keep), A=A[keep], lower=lower[keep], upper=upper[keep])
 
 
 def worst_phases(blocks: Sequence[LinearConstraints], p: np.ndarray, fine: np.ndarray) -> np.ndarray:
@@ -55,11 +51,10 @@ def worst_phases(blocks: Sequence[LinearConstraints], p: np.ndarray, fine: np.nd
             continue
         worst = np.zeros(fine.size)
         for row in bad:
-            label = block.labels[row]
-            if "x=" not in label:
+            phase = block.phases[row]
+            if not np.isfinite(phase):
                 continue
-            shown = float(label.rsplit("x=", 1)[1].split()[0])
-            k = int(np.argmin(np.abs(fine - shown)))
+            k = int(np.argmin(np.abs(fine - phase)))
             worst[k] = max(worst[k], excess[row])
         index = np.flatnonzero(worst > 0)
         if not index.size:
@@ -79,7 +74,7 @@ def explain_infeasible(
     Solves the elastic LP ``min sum s`` with every constraint-set row relaxed by
     ``s >= 0`` (scaled by its bound) and the structural rows kept hard; the rows
     left with slack are described by their block's ``describe(rows, excess)``
-    (e.g. ``robot_limits``: joint, limit and part of the movement) or by their labels.
+    (e.g. ``robot_limits``: joint, limit and part of the movement; by default their labels).
     """
     import cvxpy as cp
 
@@ -127,12 +122,7 @@ def explain_infeasible(
         bad = np.flatnonzero(excess > 1e-7 * scale)
         if not bad.size:
             continue
-        describe = getattr(block, "describe", None)
-        if describe is not None:
-            parts.append(describe(bad, excess[bad]))
-        else:
-            worst = bad[np.argsort(-excess[bad])][:3]
-            parts.append(f"{block.source}: " + "; ".join(block.labels[r] for r in worst))
+        parts.append(block.describe(bad, excess[bad]))
     if not parts:
         return error
     return InfeasibleError(f"{error}. " + " ".join(parts))

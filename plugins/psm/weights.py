@@ -9,9 +9,10 @@ as the weights change.
 The inner QP is solved on the fast path by default (:class:`psmkit_plugins.psm.fastqp.FastQP`:
 the lateral blocks by one KKT solve each, the timing block by ProxQP warm
 re-solves); ``fast=False`` uses the CVXPY model (:class:`psmkit.convex.WeightedQP`)
-with the model's configured solver. Beyond the protocol it offers what the
-bilevel learners need: :meth:`PSMWeightProblem.solve_params`,
-:meth:`PSMWeightProblem.weight_gradient` and :meth:`PSMWeightProblem.matching_terms`.
+with the model's configured solver. It offers every capability of
+:data:`psmkit.LEARNING_CAPABILITIES`: leave-one-out values, the optimal
+parameters, weight gradients through the KKT system (fast path only) and
+matching terms.
 """
 
 from __future__ import annotations
@@ -23,30 +24,18 @@ import numpy as np
 
 from psmkit.convex import WeightedQP
 from psmkit.demonstration import Demonstration
-from psmkit.errors import ConfigError
-from psmkit.interfaces import Basis, BasisObjective, CharacteristicSpace
-from psmkit.objectives import segment_quadrature
+from psmkit.errors import ConfigError, UnsupportedError
+from psmkit.interfaces import Basis, BasisObjective, WeightLearningProblem
+from psmkit.objectives import basis_integral, characteristic_quadratic
 from psmkit_plugins.psm.fastqp import FastQP
 
 if TYPE_CHECKING:
     from psmkit_plugins.psm.model import PhaseSpaceModel
 
-__all__ = ["PSMWeightProblem", "basis_expert_value"]
+__all__ = ["PSMWeightProblem"]
 
 
-def basis_expert_value(
-    space: CharacteristicSpace, basis: Basis, demo: Demonstration, domain: tuple[float, float] | None = None
-) -> float:
-    """``J^e_b(d)`` of a model-side basis against the space's desired values (no family needed)."""
-    low, high = space.segment_domain(basis.segment, demo=demo, domain=domain)
-    nodes, weights = segment_quadrature(low, high)
-    if not weights.any():
-        return 0.0
-    residual = space.expert_values(demo, basis.characteristic, basis.dim, nodes) - space.desired(basis, nodes)
-    return float(weights @ residual**2)
-
-
-class PSMWeightProblem:
+class PSMWeightProblem(WeightLearningProblem):
     """The inverse-optimal-control problem over the training demonstrations.
 
     For demonstration d the inner problem is the optimal PSM from d's own start
@@ -58,18 +47,19 @@ class PSMWeightProblem:
     model : PhaseSpaceModel
         A fitted psm whose objectives are set.
     pairs : sequence of (family, basis)
-        The basis objectives; ``family`` may be None for a model-side basis
-        (its expert value is then taken against the space's desired values).
+        The basis objectives, each with the family that made it.
     demos : sequence of Demonstration
         Training demonstrations (or the demonstrations to score).
     fast : bool
         Solve the inner QPs on the fast path (default) or through CVXPY.
     """
 
+    capabilities = frozenset({"leave_one_out", "parameters", "weight_gradient", "matching"})
+
     def __init__(
         self,
         model: PhaseSpaceModel,
-        pairs: Sequence[tuple[BasisObjective | None, Basis]],
+        pairs: Sequence[tuple[BasisObjective, Basis]],
         demos: Sequence[Demonstration],
         fast: bool = True,
     ) -> None:
@@ -90,23 +80,16 @@ class PSMWeightProblem:
         if self._expert_values is None:
             space = self.model.space
             self._expert_values = np.array(
-                [
-                    [
-                        family.expert_value(basis, space, demo)
-                        if family is not None else basis_expert_value(space, basis, demo)
-                        for family, basis in self.pairs
-                    ]
-                    for demo in self.demos
-                ]
+                [[family.expert_value(basis, space, demo) for family, basis in self.pairs] for demo in self.demos]
             ).reshape(len(self.demos), len(self.pairs))
         return self._expert_values
 
     @classmethod
     def from_model(cls, model: PhaseSpaceModel, demos: Sequence[Demonstration], fast: bool = True) -> PSMWeightProblem:
-        """The problem over ``demos`` with the model's own bases (e.g. a loaded model, no families)."""
+        """The problem over ``demos`` with the model's own bases and families (e.g. a loaded model)."""
         if not model.bases:
             raise ConfigError("the psm has no objectives: train it first")
-        return cls(model, [(None, b) for b in model.bases], demos, fast)
+        return cls(model, [(model._family_of(k), b) for k, b in enumerate(model.bases)], demos, fast)
 
     @property
     def n_demonstrations(self) -> int:
@@ -122,16 +105,21 @@ class PSMWeightProblem:
         for d, demo in enumerate(self.demos):
             others = [o for i, o in enumerate(self.demos) if i != d]
             for k, (family, basis) in enumerate(self.pairs):
-                low, high = space.segment_domain(basis.segment, demo=demo)
-                nodes, weights = segment_quadrature(low, high)
-                if not weights.any():
-                    continue
-                own = space.expert_values(demo, basis.characteristic, basis.dim, nodes)
-                if getattr(family, "desired", None) == "expert" and others:
-                    target = np.mean([space.expert_values(o, basis.characteristic, basis.dim, nodes) for o in others], axis=0)
+                expert = family.desires_expert_mean and others
+                if not expert:
+                    values[d, k] = self.expert_values[d, k]
+                elif not family.distributed:
+                    target = np.mean([family.value(basis, space, o) for o in others])
+                    values[d, k] = (family.value(basis, space, demo) - target) ** 2
                 else:
-                    target = space.desired(basis, nodes)
-                values[d, k] = float(weights @ (own - target) ** 2)
+                    low, high = space.segment_domain(basis.segment, demo=demo)
+                    values[d, k] = basis_integral(
+                        lambda x, family=family, basis=basis, demo=demo, others=others: (
+                            family.values(basis, space, demo, x)
+                            - np.mean([family.values(basis, space, o, x) for o in others], axis=0)
+                        ),
+                        low, high,
+                    )
         return values
 
     def normalising_weights(self) -> np.ndarray:
@@ -210,7 +198,7 @@ class PSMWeightProblem:
         """
         qp, index = self.qp(demo_index)
         if not isinstance(qp, FastQP):
-            raise ConfigError("weight gradients need the fast QP path (PSMWeightProblem(fast=True))")
+            raise UnsupportedError("weight gradients need the fast QP path (PSMWeightProblem(fast=True))")
         gradient = np.zeros(len(self.basis_names))
         gradient[index] = qp.weight_gradient(self._model_weights(weights, index), p, loss_gradient)
         return gradient
@@ -235,12 +223,13 @@ class PSMWeightProblem:
             for dim in dims:
                 for segment in range(space.n_segments):
                     low, high = bound.segment_domain(segment)
-                    nodes, weights = segment_quadrature(low, high)
-                    if not weights.any():
+                    if high <= low:
                         continue
-                    A, b = bound.model_map(characteristic, dim, nodes)
-                    root = np.sqrt(weights)
-                    rows.append(root[:, None] * A)
-                    targets.append(root * (space.expert_values(demo, characteristic, dim, nodes) - b))
+                    L, r = characteristic_quadratic(
+                        bound, characteristic, dim, low, high,
+                        lambda x, dim=dim, characteristic=characteristic: space.expert_values(demo, characteristic, dim, x),
+                    )
+                    rows.append(L)
+                    targets.append(r)
             out.append((characteristic, np.vstack(rows), np.concatenate(targets)))
         return out

@@ -1,0 +1,252 @@
+"""The main job (``psmkit run``): both experiments on each exercise, then the files and the report.
+
+:func:`run_experiment` takes a composed config as a plain dict (see
+:mod:`psmkit.runconfig`): for each exercise it loads the dataset, trains on
+the therapist's demonstrations, scores every demonstration, and measures how
+well the penalty separates correct from erroneous executions (AUROC). It
+writes into the run directory:
+
+``metrics.json``
+    AUROC per exercise and its mean, penalties per label, timings [s].
+``evaluations.csv``, ``evaluations.json``
+    One row per scored demonstration.
+``report.md``
+    The same, for a person.
+``models/<exercise>/``
+    The trained models (with ``experiment.save_models``).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from psmkit.demonstration import Demonstration
+from psmkit.errors import ConfigError
+from psmkit.interfaces import Evaluation
+from psmkit.registry import Registry
+from psmkit.report import METRICS_FILE, REPORT_FILE, write_report
+from psmkit.results import evaluation_rows, write_evaluations
+from psmkit.runconfig import component, load_dataset_from_config, train_from_config
+
+__all__ = ["run_experiment", "METRICS_FILE", "REPORT_FILE"]
+
+#: Called as ``progress(description, completed, total)`` while the job runs.
+ProgressCallback = Callable[[str, int, int], None]
+
+
+def _exercise_groups(
+    config: Mapping[str, Any], registry: Registry | None
+) -> list[tuple[str, Callable[[], list[Demonstration]]]]:
+    experiment = config.get("experiment") or {}
+    exercises = experiment.get("exercises")
+    if exercises:
+        if isinstance(exercises, str):
+            exercises = [exercises]
+        return [
+            (str(exercise), lambda exercise=exercise: load_dataset_from_config(config, registry=registry, exercise=exercise))
+            for exercise in exercises
+        ]
+    demos = load_dataset_from_config(config, registry=registry)
+    groups: dict[str, list[Demonstration]] = {}
+    for demo in demos:
+        groups.setdefault(str(demo.metadata.get("exercise", "all")), []).append(demo)
+    return [(name, lambda members=members: members) for name, members in groups.items()]
+
+
+def run_experiment(
+    config: Mapping[str, Any],
+    output_dir: Path,
+    *,
+    registry: Registry | None = None,
+    progress: ProgressCallback | None = None,
+) -> dict[str, Any]:
+    """Run both experiments per exercise; write metrics, evaluations, figures and the report.
+
+    Parameters
+    ----------
+    config : mapping
+        A composed config as a plain dict. ``experiment`` holds ``exercises``,
+        ``negative_label``, ``positive_label``, ``save_models``, ``figures``,
+        ``feedback_example`` (metadata the feedback figure's execution should match,
+        e.g. ``{error: path_drift}``), ``reproduction`` (see :func:`psmkit.experiments.reproduction_study`; null
+        skips experiment 1) and ``evaluation`` (``baselines``: evaluator names).
+    output_dir : Path
+        The run directory.
+    progress : callable, optional
+        ``progress(description, completed, total)`` after each step.
+
+    Returns
+    -------
+    dict
+        The content of ``metrics.json``.
+    """
+    from psmkit.experiments import evaluation_study, reproduction_study
+
+    started = time.perf_counter()
+    experiment = dict(config.get("experiment") or {})
+    negative_label = experiment.get("negative_label", "correct")
+    positive_label = experiment.get("positive_label", "erroneous")
+    if negative_label == positive_label:
+        raise ConfigError(f"experiment labels must differ, both are {negative_label!r}")
+    reproduction_settings = experiment.get("reproduction")
+    evaluation_settings = experiment.get("evaluation") or {}
+    output_dir.mkdir(parents=True, exist_ok=True)
+    groups = _exercise_groups(config, registry)
+    per_exercise = 3 + (1 if reproduction_settings else 0)
+    total = per_exercise * len(groups) + 1
+    step = 0
+
+    def advance(description: str) -> None:
+        nonlocal step
+        step += 1
+        if progress is not None:
+            progress(description, step, total)
+
+    results: dict[str, Any] = {}
+    reproduction: dict[str, Any] = {}
+    evaluation: dict[str, Any] = {}
+    components: dict[str, Any] = {"model": component(config, "model"), "dataset": config.get("dataset")}
+    all_rows: list[dict[str, Any]] = []
+    all_evaluations: list[Evaluation] = []
+    figures: dict[str, str] = {}
+    figure_data: list[tuple[str, Any, Any, Any]] = []
+    for exercise, load in groups:
+        clock = time.perf_counter()
+        demos = load()
+        load_s = time.perf_counter() - clock
+        advance(f"{exercise}: loaded {len(demos)} demonstrations")
+        clock = time.perf_counter()
+        trained = train_from_config(config, demos, registry=registry)
+        train_s = time.perf_counter() - clock
+        advance(f"{exercise}: trained {trained.model.name}")
+        components = {k: v for k, v in trained.config.items() if k != "training_demonstrations"}
+        if experiment.get("save_models", True):
+            trained.save(output_dir / "models" / exercise)
+        if reproduction_settings:
+            study = reproduction_study(exercise, demos, trained, reproduction_settings, registry=registry)
+            reproduction[exercise] = {k: v for k, v in study.items() if not k.startswith("_")}
+            figure_data.append(("reproduction", exercise, study["_trajectories"], trained))
+            advance(f"{exercise}: reproduced with {', '.join(study['models'])}")
+        clock = time.perf_counter()
+        graded = evaluation_study(
+            exercise, demos, trained, evaluation_settings,
+            negative_label=negative_label, positive_label=positive_label, registry=registry,
+        )
+        evaluate_s = time.perf_counter() - clock
+        evaluation[exercise] = graded["evaluators"]
+        primary = trained.evaluator.name
+        evaluations = graded["_evaluations"][primary]
+        figure_data.append(("feedback", exercise, (graded["_graded"], evaluations), trained))
+        advance(f"{exercise}: graded {len(evaluations)} demonstrations with {', '.join(graded['evaluators'])}")
+        penalties = graded["evaluators"][primary]["penalties"]
+        results[exercise] = {
+            "auroc": graded["evaluators"][primary]["auroc"],
+            "n_demonstrations": {label: len(values) for label, values in penalties.items()},
+            "penalties": penalties,
+            "mean_penalty": {label: float(np.mean(values)) for label, values in penalties.items()},
+            "timings_s": {
+                "load": load_s,
+                "train": train_s,
+                "evaluate": evaluate_s,
+                "evaluate_per_demonstration": evaluate_s / max(len(evaluations), 1),
+            },
+        }
+        all_rows.extend(evaluation_rows(evaluations, exercise=exercise))
+        all_evaluations.extend(evaluations)
+    if experiment.get("figures", True):
+        figures = _write_figures(
+            figure_data, evaluation, output_dir, negative_label, positive_label, experiment.get("feedback_example")
+        )
+    advance("figures and report")
+    scores = [r["auroc"] for r in results.values() if r["auroc"] is not None]
+    metrics = {
+        "experiment": experiment.get("name", "default"),
+        "labels": {"negative": negative_label, "positive": positive_label},
+        "components": components,
+        "exercises": results,
+        "mean_auroc": float(np.mean(scores)) if scores else None,
+        "reproduction": reproduction,
+        "evaluation": evaluation,
+        "summary": _summary(reproduction, evaluation),
+        "figures": figures,
+        "timings_s": {"total": time.perf_counter() - started},
+    }
+    from psmkit import __version__
+
+    metrics["psmkit_version"] = __version__
+    (output_dir / METRICS_FILE).write_text(json.dumps(metrics, indent=2))
+    write_evaluations(all_evaluations, output_dir, rows=all_rows)
+    write_report(metrics, all_rows, output_dir / REPORT_FILE)
+    return metrics
+
+
+def _summary(reproduction: Mapping[str, Any], evaluation: Mapping[str, Any]) -> dict[str, Any]:
+    """Means over exercises: RMSE, DTW and duration per model, AUROC and spread per evaluator."""
+    summary: dict[str, Any] = {"rmse": {}, "dtw": {}, "duration": {}, "auroc": {}, "spread_correct": {}, "limited_duration": {}}
+    for result in reproduction.values():
+        for model, entry in result["models"].items():
+            for key in ("rmse", "dtw", "duration"):
+                if entry.get(key) is not None:
+                    summary[key].setdefault(model, []).append(entry[key])
+        for limit, entries in result.get("constrained", {}).items():
+            for model, entry in entries.items():
+                if entry.get("duration") is not None:
+                    summary["limited_duration"].setdefault(f"{model}/{limit}", []).append(entry["duration"])
+    for result in evaluation.values():
+        for evaluator, entry in result.items():
+            if entry.get("auroc") is not None:
+                summary["auroc"].setdefault(evaluator, []).append(entry["auroc"])
+            if entry.get("spread_correct") is not None:
+                summary["spread_correct"].setdefault(evaluator, []).append(entry["spread_correct"])
+    return {key: {name: float(np.mean(values)) for name, values in table.items()} for key, table in summary.items()}
+
+
+def _write_figures(
+    figure_data: Sequence[tuple[str, str, Any, Any]],
+    evaluation: Mapping[str, Any],
+    output_dir: Path,
+    negative_label: str,
+    positive_label: str,
+    feedback_example: Mapping[str, Any] | None = None,
+) -> dict[str, str]:
+    from psmkit.figures import feedback_figure, penalties_figure, reproduction_figure
+
+    written: dict[str, str] = {}
+    for kind, exercise, data, trained in figure_data:
+        if kind == "reproduction":
+            path = reproduction_figure(exercise, data, trained.joint_names, output_dir / f"reproduction_{exercise}.png", trained.model.name)
+            written[f"reproduction/{exercise}"] = path.name
+        elif kind == "feedback":
+            demos, evaluations = data
+            chosen = _feedback_example(demos, evaluations, positive_label, feedback_example)
+            if chosen is None:
+                continue
+            path = feedback_figure(exercise, chosen[0], chosen[1], trained.model, output_dir / f"feedback_{exercise}.png")
+            if path is not None:
+                written[f"feedback/{exercise}"] = path.name
+    if evaluation:
+        path = penalties_figure(evaluation, output_dir / "penalties.png", negative_label, positive_label)
+        written["penalties"] = path.name
+    return written
+
+
+def _feedback_example(
+    demos: Sequence[Demonstration],
+    evaluations: Sequence[Evaluation],
+    positive_label: str,
+    preferred: Mapping[str, Any] | None,
+) -> tuple[Demonstration, Evaluation] | None:
+    """The erroneous execution the feedback figure explains: the worst of those whose metadata
+    match ``preferred`` (``experiment.feedback_example``, e.g. ``{error: path_drift}``), else the worst."""
+    pairs = [(d, e) for d, e in zip(demos, evaluations) if d.label == positive_label]
+    if not pairs:
+        return None
+    preferred = dict(preferred or {})
+    matching = [p for p in pairs if preferred and all(p[0].metadata.get(k) == v for k, v in preferred.items())]
+    return max(matching or pairs, key=lambda p: p[1].penalty)
