@@ -39,6 +39,7 @@ from psmkit.interfaces import (
 )
 from psmkit.model_io import component_arrays, read_model_files, require_plugin, write_model_files
 from psmkit.registry import Registry, load_registry
+from psmkit_conf.defaults import component_defaults
 
 __all__ = [
     "DEFAULTS",
@@ -56,20 +57,8 @@ __all__ = [
 
 log = logging.getLogger("psmkit")
 
-#: The defaults of the API, the same as the composed default config.
-DEFAULTS: dict[str, Any] = {
-    "model": {"name": "psm"},
-    "objectives": [
-        {"name": "effort", "desired": "expert"},
-        {"name": "kinetic_energy", "desired": "expert"},
-        {"name": "discomfort", "desired": "expert"},
-        {"name": "direction", "desired": "expert"},
-        {"name": "curvature", "desired": "expert"},
-    ],
-    "learner": {"name": "consistency"},
-    "evaluator": {"name": "psm_penalty"},
-    "constraints": [],
-}
+#: The defaults of the API: the composed default config's components (``conf/config.yaml``).
+DEFAULTS: dict[str, Any] = component_defaults()
 
 Component = str | Mapping[str, Any] | Any
 
@@ -137,17 +126,19 @@ class DemonstrationSet(list):
         self.dropped = list(dropped)
 
 
-def load_dataset(name: str = "synthetic", *, registry: Registry | None = None, **options: Any) -> DemonstrationSet:
+def load_dataset(name: str | None = None, *, registry: Registry | None = None, **options: Any) -> DemonstrationSet:
     """Load a registered dataset; every dropped item is logged and warned about.
 
     Parameters
     ----------
     name : str
-        Dataset plugin (``synthetic``, ``files``, ``uiprmd``, ``c3d``, ...).
+        Dataset plugin (``synthetic``, ``files``, ``uiprmd``, ``c3d``, ...); default: the
+        default config's dataset (``DEFAULTS["dataset"]["name"]``).
     **options
         The dataset's options, as in its config file.
     """
     registry = registry or load_registry()
+    name = name or DEFAULTS["dataset"]["name"]
     source = registry.create("dataset", name, **options)
     demos = source.load()
     for item in source.dropped:

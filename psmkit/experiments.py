@@ -120,9 +120,9 @@ def reproduction_study(
         The configured model, trained on the therapist's demonstrations.
     settings : mapping
         ``baselines`` (model names), ``held_out`` (how many correct
-        demonstrations to reproduce; None for all), ``velocity_limit``
-        (constraint-set spec or None), ``robot_limits`` (spec or None),
-        ``constrained_held_out`` (how many under each limit).
+        demonstrations to reproduce; None for all), ``limits`` (a mapping
+        of labels to constraint-set specs, each reproduced under in turn; a
+        null spec is skipped), ``constrained_held_out`` (how many under each limit).
     """
     training, rest = _split(demos)
     held_out = [d for d in rest if d.label == "correct"][: settings.get("held_out") or None]
@@ -147,8 +147,7 @@ def reproduction_study(
         kept[name] = trajectories[0]
     limited_count = settings.get("constrained_held_out") or len(held_out)
     constrained: dict[str, Any] = {}
-    for label in ("velocity_limit", "robot_limits"):
-        spec = settings.get(label)
+    for label, spec in (settings.get("limits") or {}).items():
         if not spec:
             continue
         constrained[label] = {}

@@ -22,12 +22,16 @@ from psmkit.interfaces import Evaluation, TrajectoryModel  # noqa: E402
 
 __all__ = ["reproduction_figure", "penalties_figure", "feedback_figure", "sweep_figure"]
 
-_STYLES = {
-    "expert": {"color": "black", "lw": 2.0, "label": "expert (held-out)"},
-    "psm": {"color": "tab:blue", "lw": 1.5, "label": "psm"},
-    "dmp": {"color": "tab:orange", "lw": 1.2, "label": "dmp"},
-    "gmm": {"color": "tab:green", "lw": 1.2, "ls": ":", "label": "gmm"},
-}
+_EXPERT_STYLE = {"color": "black", "lw": 2.0, "label": "expert (held-out)"}
+#: Models in the order they were reproduced (the configured one first), then limits.
+_MODEL_STYLES = (
+    {"color": "tab:blue", "lw": 1.5},
+    {"color": "tab:orange", "lw": 1.2},
+    {"color": "tab:green", "lw": 1.2, "ls": ":"},
+    {"color": "tab:brown", "lw": 1.2, "ls": "-."},
+    {"color": "tab:gray", "lw": 1.2, "ls": "--"},
+)
+_LIMIT_COLORS = ("tab:red", "tab:purple", "tab:olive", "tab:cyan")
 
 
 def reproduction_figure(
@@ -35,7 +39,7 @@ def reproduction_figure(
     trajectories: Mapping[str, Any],
     joint_names: Sequence[str],
     path: Path,
-    primary: str = "psm",
+    primary: str,
 ) -> Path:
     """Joint trajectories against time: expert and every model, then the primary model under limits."""
     n = len(joint_names)
@@ -44,23 +48,23 @@ def reproduction_figure(
     for j, joint in enumerate(joint_names):
         for row in range(2):
             ax = axes[row, j]
-            ax.plot(expert.t - expert.t[0], expert.q_smooth[:, j], **_STYLES["expert"])
+            ax.plot(expert.t - expert.t[0], expert.q_smooth[:, j], **_EXPERT_STYLE)
             ax.grid(alpha=0.3)
             if row == 1:
                 ax.set_xlabel("time [s]")
         axes[0, j].set_title(joint, fontsize=9)
-        for name, trajectory in trajectories.items():
-            if name == "expert" or "/" in name or trajectory is None:
-                continue
-            style = _STYLES.get(name, {"lw": 1.0, "label": name})
-            axes[0, j].plot(trajectory.t, trajectory.q[:, j], **style)
+        models = [name for name in trajectories if name != "expert" and "/" not in name]
+        for name, style in zip(models, _MODEL_STYLES):
+            trajectory = trajectories[name]
+            if trajectory is not None:
+                axes[0, j].plot(trajectory.t, trajectory.q[:, j], label=name, **style)
         unconstrained = trajectories.get(primary)
         if unconstrained is not None:
             axes[1, j].plot(unconstrained.t, unconstrained.q[:, j], color="tab:blue", ls="--", lw=1.0, label=f"{primary}")
-        for label, color in (("velocity_limit", "tab:red"), ("robot_limits", "tab:purple")):
-            limited = trajectories.get(f"{primary}/{label}")
-            if limited is not None:
-                axes[1, j].plot(limited.t, limited.q[:, j], color=color, lw=1.5, label=f"{primary}, {label.replace('_', ' ')}")
+        limited = [(key.split("/", 1)[1], t) for key, t in trajectories.items() if key.startswith(f"{primary}/")]
+        for (label, trajectory), color in zip(limited, _LIMIT_COLORS):
+            if trajectory is not None:
+                axes[1, j].plot(trajectory.t, trajectory.q[:, j], color=color, lw=1.5, label=f"{primary}, {label.replace('_', ' ')}")
     axes[0, 0].set_ylabel("joint angle [rad]")
     axes[1, 0].set_ylabel("under limits [rad]")
     axes[0, -1].legend(fontsize=7, loc="best")

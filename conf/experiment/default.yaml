@@ -25,11 +25,13 @@ experiment:
     held_out: null
     # how many of them are reproduced again under each limit
     constrained_held_out: 3
-    velocity_limit:
-      name: phase_velocity_limit
-      v_max: 1.4142135623730951
-    robot_limits:
-      name: robot_limits
-      robot: ${robot}
+    # each entry: a label for the tables, and the constraint set reproduced under
+    limits:
+      velocity_limit:
+        name: phase_velocity_limit
+        v_max: 1.4142135623730951
+      robot_limits:
+        name: robot_limits
+        robot: ${robot}
   evaluation:
     baselines: [gmm_likelihood, dtw]
