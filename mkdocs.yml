@@ -5,6 +5,10 @@ docs_dir: docs
 # the output goes to site/, which is not committed.
 exclude_docs: |
   *.py
+# Broken links and anchors are warnings, so --strict fails on them.
+validation:
+  links:
+    anchors: warn
 theme:
   name: material
   features:
