@@ -232,7 +232,7 @@ def main(output: Path) -> None:
            "lab x [m] (forward)", "lab z [m]", ((-0.45, 0.55), (-0.05, 0.95)))  # fmt: skip
 
     fig.suptitle(
-        "psmkit arm joint convention (DESIGN.md section 1), right arm, angles in degrees:\n"
+        "psmkit arm joint convention, right arm, angles in degrees:\n"
         "q = (shoulder_abduction, shoulder_flexion, shoulder_int_rotation, elbow_flexion); "
         "a left arm reads the same on its mirrored frame (L to the left)",
         fontsize=10,
