@@ -1,6 +1,6 @@
 """Grade correct against incorrect executions: every learner and mode beside the baselines.
 
-Real sample (UI-PRMD, the two protocols of DESIGN.md section 5)::
+Real sample (UI-PRMD, two protocols: within a person and across people)::
 
     python benchmarks/real_sample_grading.py PATH/TO/UI-PRMD [--movements m07 m08 m09 m10]
 

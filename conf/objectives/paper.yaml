@@ -1,6 +1,6 @@
 # The published Table I choice of desired values: effort and kinetic energy
 # toward zero, discomfort toward the neutral pose q^N, direction and curvature
-# toward zero. Expect slow reproductions (timing collapse, DESIGN.md section 4).
+# toward zero. Expect slow reproductions (timing collapse, docs/psm.md).
 # q^N in the arm joint convention (rad): the arm hanging, forearm pointing
 # forward (shoulder_abduction, shoulder_flexion, shoulder_int_rotation, elbow_flexion).
 - {name: effort, desired: zero}
