@@ -52,10 +52,6 @@ class SphinxCompat(griffe.Extension):
                 text = _drop_literal_markers(_close_item_sections(obj.docstring.value))
                 obj.docstring.value = ROLE.sub(lambda match, obj=obj: self._role(obj, match), text)
 
-    # griffe < 1.14 calls the hook by its older name.
-    def on_package_loaded(self, *, pkg: griffe.Module, **kwargs: Any) -> None:
-        self.on_package(pkg=pkg, loader=kwargs.get("loader"))
-
     def _role(self, obj: griffe.Object, match: re.Match[str]) -> str:
         short, target = match.group(1) == "~", match.group(2).strip().lstrip(".")
         text = target.rsplit(".", 1)[-1] if short else target
@@ -78,6 +74,12 @@ class SphinxCompat(griffe.Extension):
                 return False
             node = node.parent
         return True
+
+
+if not hasattr(griffe.Extension, "on_package"):  # older griffe calls the hook by its old name
+    SphinxCompat.on_package_loaded = lambda self, *, pkg, **kwargs: self.on_package(  # type: ignore[attr-defined]
+        pkg=pkg, loader=kwargs.get("loader")
+    )
 
 
 def _walk(obj: griffe.Object):
