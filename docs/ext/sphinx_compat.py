@@ -13,6 +13,8 @@ changed) this extension
 - starts a "Notes" section at free text that follows a parameter list without
   a section header, which the numpy parser would otherwise read as more
   parameters;
+- writes the ``name : meaning`` lines of a "Notation" section as a list
+  (Markdown would run them together into one paragraph);
 - drops the reStructuredText literal-block marker ``::`` (``text::`` reads
   ``text:``), since the indented block after it is already code in Markdown.
 
@@ -49,7 +51,8 @@ class SphinxCompat(griffe.Extension):
             if obj.is_attribute and obj.docstring is None:
                 _attach_comment_docstring(obj, loader)
             if obj.docstring is not None:
-                text = _drop_literal_markers(_close_item_sections(obj.docstring.value))
+                text = _close_item_sections(obj.docstring.value)
+                text = _drop_literal_markers(_notation_lists(text))
                 obj.docstring.value = ROLE.sub(lambda match, obj=obj: self._role(obj, match), text)
 
     def _role(self, obj: griffe.Object, match: re.Match[str]) -> str:
@@ -175,5 +178,25 @@ def _drop_literal_markers(text: str) -> str:
             if stripped.strip() == "::":
                 continue
             line = stripped[:-3] if stripped.endswith(" ::") else stripped[:-1]
+        out.append(line)
+    return "\n".join(out)
+
+
+NOTATION_ITEM = re.compile(r"^(?P<names>[^:`]+?) : (?P<meaning>.*)$")
+
+
+def _notation_lists(text: str) -> str:
+    """``T : number of frames`` in a "Notation" section becomes ``- `T`: number of frames``."""
+    lines = text.split("\n")
+    out: list[str] = []
+    section = None
+    for index, line in enumerate(lines):
+        following = lines[index + 1] if index + 1 < len(lines) else ""
+        if UNDERLINE.match(following) and line.strip():
+            section = line.strip().lower()
+        elif section == "notation" and not line.startswith((" ", "\t")):
+            match = NOTATION_ITEM.match(line)
+            if match:
+                line = f"- `{match['names'].strip()}`: {match['meaning']}"
         out.append(line)
     return "\n".join(out)
