@@ -3,8 +3,10 @@ site_description: Phase Space Models with inverse optimal control — learn robo
 docs_dir: docs
 # Build with `mkdocs build --strict` (the docs extra: pip install -e ".[docs]");
 # the output goes to site/, which is not committed.
+# Scripts in docs/ (the figure script, the build's griffe extension) are not pages.
 exclude_docs: |
   *.py
+  __pycache__/
 # Broken links and anchors are warnings, so --strict fails on them.
 validation:
   links:
@@ -67,6 +69,8 @@ plugins:
             # parameter list, as psmkit's docstrings write them (docs/ext/sphinx_compat.py).
             extensions:
               - docs/ext/sphinx_compat.py:SphinxCompat:
+                  # Every module that has a reference page: only objects in these
+                  # become links (add a module here when its page is added).
                   modules:
                     - psmkit
                     - psmkit.api
