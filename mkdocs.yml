@@ -45,15 +45,16 @@ nav:
           - psmkit.smoothing: reference/smoothing.md
           - psmkit.objectives: reference/objectives.md
           - psmkit.convex: reference/convex.md
-          - psmkit.fastqp: reference/fastqp.md
           - psmkit.feedback: reference/feedback.md
           - psmkit.metrics: reference/metrics.md
           - psmkit.model_io: reference/model_io.md
           - psmkit.preprocessing: reference/preprocessing.md
           - psmkit.kinematics: reference/kinematics.md
           - psmkit.runconfig: reference/runconfig.md
+          - psmkit.job: reference/job.md
           - psmkit.experiments: reference/experiments.md
-          - psmkit.studies: reference/studies.md
+          - psmkit.results: reference/results.md
+          - psmkit.report: reference/report.md
           - psmkit.figures: reference/figures.md
           - psmkit.cli: reference/cli.md
 plugins:
@@ -79,7 +80,6 @@ plugins:
                     - psmkit.demonstration
                     - psmkit.errors
                     - psmkit.experiments
-                    - psmkit.fastqp
                     - psmkit.feedback
                     - psmkit.figures
                     - psmkit.hookspecs
@@ -93,7 +93,9 @@ plugins:
                     - psmkit.registry
                     - psmkit.runconfig
                     - psmkit.smoothing
-                    - psmkit.studies
+                    - psmkit.job
+                    - psmkit.results
+                    - psmkit.report
                     - psmkit_plugins.dmp
                     - psmkit_plugins.gmm
                     - psmkit_plugins.dtw
@@ -107,6 +109,17 @@ plugins:
                     - psmkit_plugins.table1
                     - psmkit_plugins.learners
                     - psmkit_plugins.learners_ioc
+                    - psmkit_plugins.grading_families
+                    - psmkit_plugins.psm
+                    - psmkit_plugins.psm.space
+                    - psmkit_plugins.psm.expert
+                    - psmkit_plugins.psm.model
+                    - psmkit_plugins.psm.rows
+                    - psmkit_plugins.psm.plan
+                    - psmkit_plugins.psm.controller
+                    - psmkit_plugins.psm.weights
+                    - psmkit_plugins.psm.fastqp
+                    - psmkit_plugins.psm.penalty
             # Load the core first, so that plugin docstrings can link to it.
             preload_modules: [psmkit]
             members_order: source

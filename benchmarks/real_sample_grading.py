@@ -59,7 +59,7 @@ METRICS = {
                    "effort", "kinetic_energy"],
     },
     "  own domain": {"domain": "own"},
-    "DESIGN.md 5 metric (log_groups, no floors)": {
+    "log_groups, no floors": {
         "aggregation": "log_groups", "groups": ["position", "direction", "curvature", "trunk_tilt", "range"],
         "families": ["trunk_tilt", "range_of_motion"], "spread_factor": 1.0, "range_tolerance": 0.0,
         "tolerances": {},
@@ -228,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         print_builtin(builtin())
         print()
     if args.root is not None:
-        print("UI-PRMD sample: AUROC within / across people (DESIGN.md section 5 protocols)")
+        print("UI-PRMD sample: AUROC within / across people (within and across people)")
         print_real(real_sample(args.root, args.movements, args.subjects), args.movements)
     return 0
 

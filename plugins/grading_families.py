@@ -167,7 +167,7 @@ class SpeedProfile(EvaluationObjective):
         spent before phase x: 0 before the own range, 1 after it.
 
     Tempo itself (effort, kinetic energy) is personal style that does not
-    transfer across people (DESIGN.md section 5); these shapes need not be.
+    transfer across people (docs/evaluation.md); these shapes need not be.
     """
 
     name = "speed_profile"

@@ -5,7 +5,7 @@
     ``w_b = 1 / mean_d J^e_b(d)``, scaled to sum to K.
 ``consistency``
     Weights from how consistently the therapist executes each basis
-    (DESIGN.md section 5): the leave-one-out spread of each basis over the
+    (docs/evaluation.md): the leave-one-out spread of each basis over the
     training demonstrations (each scored against the mean of the others),
     shrunk halfway to its group's mean spread because a few demonstrations
     give noisy spreads; ``w_b = 1 / spread_b``, scaled to sum to K.

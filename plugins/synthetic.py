@@ -31,7 +31,7 @@ Each demonstration is the concentric phase of one repetition, from onset
 to the peak of the main motion, cropped like a real recording where the
 speed first and last exceeds 1-4 % of its peak (so it starts and ends near,
 not exactly at, rest). Joints, in this order and in radians, follow the arm
-joint convention of DESIGN.md section 1: ``shoulder_abduction``,
+arm joint convention (docs/data.md): ``shoulder_abduction``,
 ``shoulder_flexion``, ``shoulder_int_rotation`` (internal +),
 ``elbow_flexion`` (0 = straight). Samples are uniform at ``sample_rate``
 (300 Hz by default), from t = 0.
@@ -172,7 +172,7 @@ __all__ = [
 
 _DEG = math.pi / 180.0
 
-#: Joint names and order of the arm joint convention (DESIGN.md section 1).
+#: Joint names and order of the arm joint convention (docs/data.md).
 JOINT_NAMES: tuple[str, ...] = (
     "shoulder_abduction",
     "shoulder_flexion",

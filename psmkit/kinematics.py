@@ -1,4 +1,4 @@
-"""Vector inverse kinematics of the arm from skin markers (DESIGN.md section 1).
+"""Vector inverse kinematics of the arm from skin markers (the arm joint convention, docs/data.md).
 
 Marker trajectories in, the 4-D arm joint space out: three shoulder angles
 and the elbow, plus the thorax's tilt from vertical. The functions work on

@@ -971,7 +971,7 @@ def process_arm_episode(
     positions = {role: stacked[:, i] for i, role in enumerate(roles)}
 
     arm = arm_kinematics(positions, side=side, vertical=tuple(vertical))
-    steps.append({"step": "inverse_kinematics", "convention": "DESIGN section 1", "side": side})
+    steps.append({"step": "inverse_kinematics", "convention": "arm joint convention (docs/data.md)", "side": side})
 
     metadata: dict[str, Any] = {"side": side}
     start, stop = 0, t.size

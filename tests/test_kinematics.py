@@ -1,4 +1,4 @@
-"""Vector IK of the arm convention (DESIGN.md section 1) against hand-computed poses."""
+"""Vector IK of the arm convention (docs/data.md) against hand-computed poses."""
 
 from __future__ import annotations
 

@@ -110,7 +110,7 @@ def test_uniform_is_the_inverse_expert_mean(table1):
 
 
 def test_consistency_is_the_shrunk_leave_one_out_spread():
-    """DESIGN.md section 5: spread = mean leave-one-out value, shrunk halfway to its group's mean."""
+    """The consistency learner: spread = mean leave-one-out value, shrunk halfway to its group's mean."""
 
     class Fake(psmkit.WeightLearningProblem):
         basis_names = ("a[0]", "a[1]", "b[0]")

@@ -1,4 +1,4 @@
-# The PSM penalty (plugins/psm_penalty.py): weighted basis deviations of a
+# The PSM penalty (plugins/psm/penalty.py): weighted basis deviations of a
 # demonstration from the therapist's, per characteristic and along the
 # movement, with feedback. The plugin's defaults are the combination that
 # graded best on the built-in set and on the UI-PRMD sample (docs/evaluation.md);

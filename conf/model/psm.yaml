@@ -1,4 +1,4 @@
-# The Phase Space Model (plugins/psm.py). Options: cut points spanning the phase
+# The Phase Space Model (plugins/psm/). Options: cut points spanning the phase
 # range (s; s - 1 segments), polynomial order of the lateral coordinates (number
 # of coefficients, 4 = cubic), controller gains P (stiffness) and D (damping)
 # per axis, controller rate [Hz], points per segment where xdot^2 >= eps is

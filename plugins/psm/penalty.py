@@ -24,7 +24,7 @@ domain : "union" (default) or "own"
     and curvature zero) so that a short movement cannot look good.
 aggregation : "log_mean" (default), "log_groups" or "sum"
     ``log_mean``: ``P = sum over groups g of ln(1 + mean_{b in g} z_b)``;
-    ``log_groups`` (DESIGN.md section 5): ``sum_g mean_{b in g} ln(1 + z_b)``;
+    ``log_groups``: ``sum_g mean_{b in g} ln(1 + z_b)``;
     ``sum``: ``sum_b z_b``. The logs count each characteristic group equally
     and keep one extreme group from dominating.
 weights : "consistency" (default) or "model"
@@ -94,7 +94,7 @@ __all__ = ["PSMPenalty", "DEFAULT_GROUPS", "DEFAULT_FAMILIES"]
 log = logging.getLogger("psmkit.evaluators")
 
 #: Groups the default total sums: the shape of the path, the trunk tilt, the range of motion
-#: (DESIGN.md section 5) and the tempo-free acceleration profile; chosen by measurement
+#: and the tempo-free acceleration profile; chosen by measurement
 #: (docs/evaluation.md). Tempo and the absolute start posture are reported, not summed.
 DEFAULT_GROUPS: tuple[str, ...] = (
     "position", "direction", "curvature", "trunk_tilt", "range", "acceleration_profile",
@@ -365,7 +365,7 @@ class PSMPenalty(psmkit.Evaluator):
             raise ConfigError(
                 f"psm_penalty: the model's learned weights ({model.weights_learner or 'unknown learner'}) are all "
                 "zero, so every weighted penalty is 0 and the ratio w^T J^e / w^T J^m is 0/0 (the reference "
-                "learner's degenerate optimum, DESIGN.md section 4); learn the weights with another learner "
+                "learner's degenerate optimum, docs/evaluation.md); learn the weights with another learner "
                 "or use weights: consistency"
             )
         c = float(np.median(learned[positive] * self.spread[positive]))
@@ -378,7 +378,7 @@ class PSMPenalty(psmkit.Evaluator):
         if not np.any(weights > 0):
             raise ConfigError(
                 "psm_penalty: mode 'ratio' with all learned weights zero is 0/0 (the reference learner's "
-                "degenerate optimum, DESIGN.md section 4): the published penalty is undefined"
+                "degenerate optimum, docs/evaluation.md): the published penalty is undefined"
             )
 
     # -- characteristics ------------------------------------------------------------------

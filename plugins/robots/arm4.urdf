@@ -3,9 +3,9 @@
   arm4: the 4-DoF shoulder+elbow arm shipped with psmkit.
 
   APPROXIMATE. Built from the public specification figures of a dual-arm
-  collaborative robot used in therapy research (7-axis arms; psmkit's
-  DESIGN.md section 6), reduced to the four joints of psmkit's arm joint
-  convention (DESIGN.md section 1). It is a plausible light arm for planning
+  collaborative robot used in therapy research (7-axis arms), reduced to the
+  four joints of psmkit's arm joint convention (docs/data.md). It is a
+  plausible light arm for planning
   and tests, not a calibrated model of any product.
 
   Frame (base_link): x forward (f), y lateral (L, away from the body on the
