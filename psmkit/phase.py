@@ -8,10 +8,17 @@ x : the phase, ``q'_1``, which must increase along the movement.
 c : cut points, shape (s,), spanning the phase range of all demonstrations.
 
 Real data violate ``xdot > 0`` at rest and through noise. :meth:`PhaseTransform.profile`
-measures the violation per demonstration, repairs small ones (rest trimmed at
-the ends, a monotone envelope inside) and refuses large ones with
-:class:`~psmkit.errors.PhaseMonotonicityError`, naming the demonstration and
-the fraction of samples that go backwards.
+trims rest at the ends and replaces the phase by its monotone (isotonic,
+least-squares) fit, so noise, a hesitation or a slightly different plane never
+refuse a repetition. What is refused, with
+:class:`~psmkit.errors.PhaseMonotonicityError` naming the demonstration and the
+number, is a different movement: one whose displacement does not run along the
+main axis (:meth:`PhaseTransform.alignment` below ``min_alignment``: another
+exercise, or the movement reversed) or that falls back by a large part of its
+range (:meth:`PhaseTransform.reversal` above ``max_reversal``: a raise and its
+lowering, two repetitions). How many samples go backwards is reported
+(``backward_fraction``), not judged: real correct repetitions reach 10 % and more
+through noise alone.
 """
 
 from __future__ import annotations
@@ -24,10 +31,12 @@ import numpy as np
 from psmkit.demonstration import Demonstration, check_demonstration_set
 from psmkit.errors import ConfigError, PhaseMonotonicityError, TooFewSamplesError
 
-__all__ = ["PhaseTransform", "PhaseProfile", "principal_axes"]
+__all__ = ["PhaseTransform", "PhaseProfile", "principal_axes", "monotone_fit", "reversal_of"]
 
-#: Default largest fraction of samples allowed to go backwards in phase.
-DEFAULT_MAX_BACKWARD_FRACTION = 0.1
+#: Default largest fall of the phase below its running maximum, as a fraction of the range.
+DEFAULT_MAX_REVERSAL = 0.25
+#: Default smallest cosine between a demonstration's displacement and the main axis.
+DEFAULT_MIN_ALIGNMENT = 0.5
 #: Phase speed below this fraction of its peak counts as rest at the ends.
 DEFAULT_REST_FRACTION = 0.02
 #: Fewest samples a profile may keep after trimming rest.
@@ -44,7 +53,9 @@ def principal_axes(demos: Sequence[Demonstration]) -> np.ndarray:
     check_demonstration_set(demos)
     stacked = np.vstack([d.q_smooth for d in demos])
     centred = stacked - stacked.mean(axis=0)
-    _, _, vt = np.linalg.svd(centred, full_matrices=True)
+    # The n x n scatter matrix's eigenvectors: memory and time linear in the samples.
+    scatter = centred.T @ centred
+    _, _, vt = np.linalg.svd(scatter)
     axes = vt.T.copy()
     progress = np.mean([d.q_smooth[-1] - d.q_smooth[0] for d in demos], axis=0)
     if float(progress @ axes[:, 0]) < 0:
@@ -67,6 +78,8 @@ class PhaseProfile:
     q_phase : (m, n) positions in phase coordinates; qd_phase : (m, n) their velocities.
     backward_fraction : float
         Fraction of the kept samples on which the raw phase went backwards.
+    reversal : float
+        Largest fall of the raw phase below its running maximum, a fraction of its range.
     """
 
     name: str
@@ -78,6 +91,7 @@ class PhaseProfile:
     q_phase: np.ndarray
     qd_phase: np.ndarray
     backward_fraction: float
+    reversal: float = 0.0
 
     @property
     def x_range(self) -> tuple[float, float]:
@@ -95,44 +109,52 @@ class PhaseTransform:
         Orthonormal, columns by variance (see :func:`principal_axes`).
     cut_points : array, shape (s,)
         Increasing phases; ``s - 1`` segments.
-    max_backward_fraction : float
-        Largest fraction of samples allowed to go backwards before a
-        demonstration is refused.
+    max_reversal : float
+        Largest fall of the phase below its running maximum, as a fraction of the
+        demonstration's phase range, before a demonstration is refused.
     rest_fraction : float
         Phase speed under this fraction of the peak counts as rest at the ends.
+    min_alignment : float
+        Smallest cosine between a demonstration's displacement (last minus first
+        kept pose) and the main axis ``V[:, 0]`` before it is refused.
     """
 
     V: np.ndarray
     cut_points: np.ndarray
-    max_backward_fraction: float = DEFAULT_MAX_BACKWARD_FRACTION
+    max_reversal: float = DEFAULT_MAX_REVERSAL
     rest_fraction: float = DEFAULT_REST_FRACTION
+    min_alignment: float = DEFAULT_MIN_ALIGNMENT
 
     @classmethod
     def fit(
         cls,
         demos: Sequence[Demonstration],
         n_cut_points: int = 6,
-        max_backward_fraction: float = DEFAULT_MAX_BACKWARD_FRACTION,
+        max_reversal: float = DEFAULT_MAX_REVERSAL,
         rest_fraction: float = DEFAULT_REST_FRACTION,
+        min_alignment: float = DEFAULT_MIN_ALIGNMENT,
     ) -> PhaseTransform:
         """Fit ``V`` and cut points spanning the phase range of all ``demos``.
 
         Raises
         ------
         PhaseMonotonicityError
-            If a demonstration goes backwards in phase on more than
-            ``max_backward_fraction`` of its samples.
+            If a demonstration is not the same movement as the others (see the
+            module docstring): misaligned, reversed, or falling back by more than
+            ``max_reversal`` of its range.
         """
         if n_cut_points < 2:
             raise ConfigError(f"n_cut_points must be at least 2 (one segment), got {n_cut_points}")
-        if not 0 <= max_backward_fraction < 1:
-            raise ConfigError(f"max_backward_fraction must lie in [0, 1), got {max_backward_fraction}")
+        if not 0 < max_reversal <= 1:
+            raise ConfigError(f"max_reversal is a fraction of the phase range in (0, 1], got {max_reversal}")
+        if not -1 <= min_alignment < 1:
+            raise ConfigError(f"min_alignment is a cosine in [-1, 1), got {min_alignment}")
         axes = principal_axes(demos)
-        provisional = cls(axes, np.array([0.0, 1.0]), max_backward_fraction, rest_fraction)
+        provisional = cls(axes, np.array([0.0, 1.0]), max_reversal, rest_fraction, min_alignment)
         profiles = [provisional.profile(d) for d in demos]
         low = min(p.x[0] for p in profiles)
         high = max(p.x[-1] for p in profiles)
-        return cls(axes, np.linspace(low, high, n_cut_points), max_backward_fraction, rest_fraction)
+        return cls(axes, np.linspace(low, high, n_cut_points), max_reversal, rest_fraction, min_alignment)
 
     @property
     def n_joints(self) -> int:
@@ -162,6 +184,22 @@ class PhaseTransform:
         xdot = demo.qd[start:stop] @ self.V[:, 0]
         return float(np.mean(xdot < 0))
 
+    def reversal(self, demo: Demonstration) -> float:
+        """Largest fall of the phase below its running maximum, a fraction of its range (0: monotone)."""
+        start, stop = self._active_range(demo)
+        return reversal_of(self.phase(demo.q_smooth[start:stop]))
+
+    def alignment(self, demo: Demonstration) -> float:
+        """Cosine between the displacement (last minus first kept pose) and the main axis ``V[:, 0]``.
+
+        1: the demonstration moves along the main axis; near 0: along another
+        direction (another exercise); negative: against it (reversed).
+        """
+        start, stop = self._active_range(demo)
+        displacement = demo.q_smooth[stop - 1] - demo.q_smooth[start]
+        norm = float(np.linalg.norm(displacement))
+        return float(displacement @ self.V[:, 0] / norm) if norm > 0 else 0.0
+
     def _active_range(self, demo: Demonstration) -> tuple[int, int]:
         xdot = demo.qd @ self.V[:, 0]
         peak = float(np.max(xdot))
@@ -179,9 +217,9 @@ class PhaseTransform:
         Parameters
         ----------
         strict : bool
-            Refuse a demonstration whose phase goes backwards on more than
-            ``max_backward_fraction`` of the samples (training). With False the
-            envelope is used whatever the fraction (grading an erroneous execution).
+            Refuse a demonstration that is not the same movement (training): see
+            the module docstring. With False every demonstration that advances at
+            all is profiled (grading an erroneous execution).
         """
         start, stop = self._active_range(demo)
         if stop - start < MIN_PROFILE_SAMPLES:
@@ -193,13 +231,28 @@ class PhaseTransform:
         qd_phase = self.to_phase(demo.qd[start:stop])
         xdot = qd_phase[:, 0]
         fraction = float(np.mean(xdot < 0))
-        if strict and fraction > self.max_backward_fraction:
-            raise PhaseMonotonicityError(
-                f"demonstration {demo.name!r}: the phase goes backwards on {fraction:.1%} of its "
-                f"samples (allowed: {self.max_backward_fraction:.1%}); check that it is the same "
-                "movement as the others, crop it to one repetition, or raise max_backward_fraction"
-            )
-        x = np.maximum.accumulate(q_phase[:, 0])
+        reversal = reversal_of(q_phase[:, 0])
+        if strict:
+            alignment = self.alignment(demo)
+            if alignment < self.min_alignment:
+                angle = float(np.degrees(np.arccos(np.clip(alignment, -1.0, 1.0))))
+                what = (
+                    "it runs against the training demonstrations' main axis (reversed?)"
+                    if alignment <= -self.min_alignment else "is it the same exercise as the others?"
+                )
+                raise PhaseMonotonicityError(
+                    f"demonstration {demo.name!r}: its displacement makes {angle:.0f} deg with the main "
+                    f"axis of the training demonstrations (cosine {alignment:.2f}, allowed down to "
+                    f"{self.min_alignment:.2f}); {what}"
+                )
+            if reversal > self.max_reversal:
+                raise PhaseMonotonicityError(
+                    f"demonstration {demo.name!r}: the phase falls back by {reversal:.0%} of its range after "
+                    f"rising (allowed: {self.max_reversal:.0%}); crop it to one repetition of the movement, "
+                    "or raise max_reversal"
+                )
+        # The least-squares monotone fit: noise and hesitations neither refuse nor bias the phase.
+        x = monotone_fit(q_phase[:, 0])
         q_phase = q_phase.copy()
         q_phase[:, 0] = x
         return PhaseProfile(
@@ -212,6 +265,7 @@ class PhaseTransform:
             q_phase=q_phase,
             qd_phase=qd_phase,
             backward_fraction=fraction,
+            reversal=reversal,
         )
 
     def to_data(self) -> dict[str, np.ndarray]:
@@ -219,11 +273,28 @@ class PhaseTransform:
         return {
             "V": self.V,
             "cut_points": self.cut_points,
-            "thresholds": np.array([self.max_backward_fraction, self.rest_fraction]),
+            "thresholds": np.array([self.max_reversal, self.rest_fraction, self.min_alignment]),
         }
 
     @classmethod
     def from_data(cls, arrays: dict[str, np.ndarray]) -> PhaseTransform:
-        """Inverse of :meth:`to_data`."""
-        thresholds = arrays["thresholds"]
-        return cls(arrays["V"], arrays["cut_points"], float(thresholds[0]), float(thresholds[1]))
+        """Inverse of :meth:`to_data` (a 0.1 model's two thresholds get the default reversal and alignment)."""
+        thresholds = np.asarray(arrays["thresholds"], dtype=float)
+        if thresholds.size == 2:
+            return cls(arrays["V"], arrays["cut_points"], rest_fraction=float(thresholds[1]))
+        return cls(arrays["V"], arrays["cut_points"], float(thresholds[0]), float(thresholds[1]), float(thresholds[2]))
+
+
+def reversal_of(x: np.ndarray) -> float:
+    """Largest fall of ``x`` below its running maximum over the range of ``x``."""
+    span = float(np.max(x) - np.min(x))
+    return float(np.max(np.maximum.accumulate(x) - x) / span) if span > 0 else 0.0
+
+
+def monotone_fit(x: np.ndarray) -> np.ndarray:
+    """The non-decreasing sequence closest to ``x`` in least squares (isotonic regression)."""
+    if np.all(np.diff(x) >= 0):
+        return x
+    from sklearn.isotonic import IsotonicRegression
+
+    return IsotonicRegression(increasing=True).fit_transform(np.arange(x.size, dtype=float), x)

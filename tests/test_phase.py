@@ -1,4 +1,4 @@
-"""The phase transform: principal axes, sign, cut points and monotonicity repair."""
+"""The phase transform: principal axes, sign, cut points, monotone repair and what is refused."""
 
 from __future__ import annotations
 
@@ -75,7 +75,9 @@ def test_round_trips(demos):
     restored = PhaseTransform.from_data(transform.to_data())
     np.testing.assert_array_equal(restored.V, transform.V)
     np.testing.assert_array_equal(restored.cut_points, transform.cut_points)
-    assert (restored.max_backward_fraction, restored.rest_fraction) == (0.1, 0.02)
+    assert (restored.max_reversal, restored.rest_fraction, restored.min_alignment) == (0.25, 0.02, 0.5)
+    old = {**transform.to_data(), "thresholds": np.array([0.1, 0.03])}  # a 0.1 model's two thresholds
+    assert (PhaseTransform.from_data(old).max_reversal, PhaseTransform.from_data(old).rest_fraction) == (0.25, 0.03)
 
 
 def test_rest_at_the_ends_is_trimmed(demos):
@@ -111,24 +113,69 @@ def test_small_reversals_are_repaired_into_a_monotone_envelope(demos):
     np.testing.assert_array_equal(profile.q_phase[:, 0], profile.x)
 
 
-def test_a_large_reversal_is_refused_naming_the_demonstration_and_the_fraction(demos):
+def test_noisy_reversals_on_a_third_of_the_samples_are_repaired_not_refused(demos):
+    """Many samples going backwards by a little (noise, wobble) is not another movement."""
     transform = PhaseTransform.fit(demos)
     t, _, large = small_and_large_reversals()
-    reversing = demo("reversing_7", large, t=t)
-    fraction = transform.backward_fraction(reversing)
+    wobbly = demo("wobbly_7", large, t=t)
+    fraction = transform.backward_fraction(wobbly)
     assert 0.25 < fraction < 0.4  # arccos(1/2) / pi = 1/3 of the time, less what smoothing removes
+    assert transform.reversal(wobbly) < 0.1
+    profile = transform.profile(wobbly)
+    assert profile.backward_fraction == pytest.approx(fraction)
+    assert np.all(np.diff(profile.x) >= 0)
+    # the least-squares monotone fit stays within the wobble, unlike a running maximum
+    raw = transform.phase(wobbly.q_smooth[profile.start : profile.stop])
+    assert np.max(np.abs(profile.x - raw)) < np.max(np.maximum.accumulate(raw) - raw)
+    assert PhaseTransform.fit([*demos, wobbly]).n_segments == 5
+
+
+def test_a_correct_repetition_with_fifteen_percent_noisy_reversals_is_kept(demos):
+    transform = PhaseTransform.fit(demos)
+    s = np.linspace(0.0, 1.0, 300)
+    rng = np.random.default_rng(3)
+    noisy = demo("noisy", min_jerk(s) + 0.004 * rng.standard_normal(s.size)).with_(smoothing_window_s=0.02)
+    assert transform.backward_fraction(noisy) >= 0.15
+    profile = transform.profile(noisy)
+    assert profile.x_range[1] - profile.x_range[0] > 0.9
+    PhaseTransform.fit([*demos, noisy])
+
+
+def test_two_repetitions_are_refused_naming_the_demonstration_and_the_fall(demos):
+    """A lowering after the last rise is trimmed as rest; a fall between two rises is refused."""
+    transform = PhaseTransform.fit(demos)
+    s = np.linspace(0.0, 1.0, 400)
+    triangle = np.minimum(4 * s % 2, 2 - 4 * s % 2)  # up, down, up, down
+    up_and_down = demo("up_and_down_3", min_jerk(triangle), t=np.linspace(0.0, 3.0, s.size))
+    once = demo("once", min_jerk(np.minimum(2 * s, 2 - 2 * s)))
+    assert transform.profile(once).x_range[1] > 0.95 and transform.reversal(once) == 0.0
     with pytest.raises(
         psmkit.PhaseMonotonicityError,
-        match=rf"demonstration 'reversing_7': the phase goes backwards on {100 * fraction:.1f}% of its samples "
-        r"\(allowed: 10.0%\)",
+        match=r"demonstration 'up_and_down_3': the phase falls back by 100% of its range after rising "
+        r"\(allowed: 25%\); crop it to one repetition",
     ):
-        transform.profile(reversing)
-    with pytest.raises(psmkit.PhaseMonotonicityError, match="'reversing_7'"):
-        PhaseTransform.fit([*demos, reversing])
-    lenient = transform.profile(reversing, strict=False)
-    assert lenient.backward_fraction == pytest.approx(fraction)
-    assert np.all(np.diff(lenient.x) >= 0)
-    assert PhaseTransform.fit([*demos, reversing], max_backward_fraction=0.5).n_segments == 5
+        transform.profile(up_and_down)
+    with pytest.raises(psmkit.PhaseMonotonicityError, match="'up_and_down_3'"):
+        PhaseTransform.fit([*demos, up_and_down])
+    lenient = transform.profile(up_and_down, strict=False)  # grading: profiled, phase made monotone
+    assert lenient.reversal == pytest.approx(1.0, abs=0.02) and np.all(np.diff(lenient.x) >= 0)
+
+
+def test_another_exercise_or_a_reversed_one_among_the_training_set_is_refused(demos):
+    s = np.linspace(0.0, 1.0, 150)
+    other = psmkit.Demonstration(
+        t=np.linspace(0.0, 1.5, s.size), q=0.2 + np.outer(min_jerk(s), [0.1, -0.4, -0.9]),
+        joint_names=JOINTS, name="other_exercise", label="therapist",
+    )
+    with pytest.raises(
+        psmkit.PhaseMonotonicityError,
+        match=r"'other_exercise': its displacement makes \d+ deg with the main axis of the training "
+        r"demonstrations \(cosine -?0\.\d\d, allowed down to 0\.50\); is it the same exercise",
+    ):
+        PhaseTransform.fit([*demos, other])
+    reversed_ = demo("reversed", 1.0 - min_jerk(s))
+    with pytest.raises(psmkit.PhaseMonotonicityError, match=r"'reversed': .* runs against the training demonstrations' main axis"):
+        PhaseTransform.fit([*demos, *demos[:2], reversed_])
 
 
 def test_a_demonstration_against_the_motion_and_bad_options(demos):
@@ -140,12 +187,14 @@ def test_a_demonstration_against_the_motion_and_bad_options(demos):
     ):
         transform.profile(ramp_back)
     against = demo("against", min_jerk(s), sign=-1.0, lateral=0.0)
-    with pytest.raises(psmkit.PhaseMonotonicityError, match=r"'against': the phase goes backwards on 9\d\.\d% of its"):
+    with pytest.raises(psmkit.PhaseMonotonicityError, match=r"'against': (the phase never increases|its displacement makes 1[78]\d deg)"):
         transform.profile(against)
     with pytest.raises(psmkit.ConfigError, match="n_cut_points must be at least 2"):
         PhaseTransform.fit(demos, n_cut_points=1)
-    with pytest.raises(psmkit.ConfigError, match=r"max_backward_fraction must lie in \[0, 1\), got 1.5"):
-        PhaseTransform.fit(demos, max_backward_fraction=1.5)
+    with pytest.raises(psmkit.ConfigError, match=r"max_reversal is a fraction of the phase range in \(0, 1\], got 1.5"):
+        PhaseTransform.fit(demos, max_reversal=1.5)
+    with pytest.raises(psmkit.ConfigError, match=r"min_alignment is a cosine in \[-1, 1\), got 2"):
+        PhaseTransform.fit(demos, min_alignment=2)
 
 
 def test_too_short_a_movement_is_refused(demos):

@@ -28,6 +28,12 @@ map_timing_targets : bool, default True
     goal short of (or past) the training range gets the same motion over a
     shorter (longer) range in the same time, ``xdot^2 -> xdot^2 / k^2`` and
     ``u -> u / k`` at the matching phase ``x_0 + k (x - x_start)``.
+max_reversal : float, default 0.25
+    A training demonstration whose phase falls back by more than this fraction
+    of its range is refused (a raise and its lowering; noise never is).
+min_alignment : float, default 0.5
+    A training demonstration whose displacement makes a cosine below this with
+    the main axis is refused (another exercise, or reversed).
 
 Modules, one job each
 ---------------------

@@ -50,7 +50,8 @@ class PhaseSpaceModel(TrajectoryModel):
         positivity_points: int = 40,
         solver: str = "proxqp",
         min_energy: float = 1e-4,
-        max_backward_fraction: float = 0.1,
+        max_reversal: float = 0.25,
+        min_alignment: float = 0.5,
         settle_tolerance: float = 5e-4,
         terminal_stiffness: float | None = None,
         verify_points: int = 200,
@@ -66,7 +67,7 @@ class PhaseSpaceModel(TrajectoryModel):
         self.options = dict(
             n_cut_points=int(n_cut_points), order=int(order), stiffness=float(stiffness), damping=float(damping),
             control_rate=float(control_rate), positivity_points=int(positivity_points), solver=solver,
-            min_energy=float(min_energy), max_backward_fraction=float(max_backward_fraction),
+            min_energy=float(min_energy), max_reversal=float(max_reversal), min_alignment=float(min_alignment),
             settle_tolerance=float(settle_tolerance), verify_points=int(verify_points),
             map_timing_targets=bool(map_timing_targets),
             terminal_stiffness=None if terminal_stiffness is None else float(terminal_stiffness),
@@ -89,7 +90,8 @@ class PhaseSpaceModel(TrajectoryModel):
         if len(self.joint_names) < 2:
             raise ConfigError("the psm needs at least 2 joints (one phase and one lateral coordinate)")
         transform = PhaseTransform.fit(
-            demos, n_cut_points=self.options["n_cut_points"], max_backward_fraction=self.options["max_backward_fraction"]
+            demos, n_cut_points=self.options["n_cut_points"], max_reversal=self.options["max_reversal"],
+            min_alignment=self.options["min_alignment"],
         )
         self.space = PSMSpace(transform, self.options["order"])
         profiles = [transform.profile(d) for d in demos]
@@ -546,7 +548,9 @@ class PhaseSpaceModel(TrajectoryModel):
 
     @classmethod
     def from_data(cls, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> PhaseSpaceModel:
-        model = cls(**meta["options"])
+        # 0.1 models judged reversals by the fraction of backward samples (max_backward_fraction)
+        options = {k: v for k, v in meta["options"].items() if k != "max_backward_fraction"}
+        model = cls(**options)
         transform = PhaseTransform.from_data({k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("transform/")})
         model.space = PSMSpace(transform, model.options["order"])
         model.joint_names = tuple(meta["joint_names"])
