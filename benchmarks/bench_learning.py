@@ -117,7 +117,7 @@ def bench_evaluation(exercise: str, registry, count: int = 20) -> None:
     training = psmkit.training_set(demos)
     trained = psmkit.train(training, registry=registry)
     test = [d for d in demos if d.label in ("correct", "erroneous")][:count]
-    ratio = registry.create("evaluator", "psm_penalty", mode="ratio", domain="own", aggregation="sum").fit(
+    ratio = registry.create("evaluator", "psm_penalty", progress="phase", mode="ratio", domain="own", aggregation="sum").fit(
         training, trained.model
     )
     print(f"\nEvaluating one new demonstration, {exercise} (median of {len(test)})")

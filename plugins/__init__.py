@@ -22,6 +22,7 @@ MODULES: tuple[str, ...] = (
     "learners",
     "learners_ioc",
     "grading_families",
+    "anatomy",
     "synthetic",
     "dataset_files",
     "dataset_uiprmd",

@@ -238,7 +238,7 @@ class C3dDataset(psmkit.DatasetSource):
                         q=processed.q,
                         joint_names=ARM_JOINTS,
                         label=item.label,
-                        signals={"trunk_tilt": processed.trunk_tilt},
+                        signals=processed.signals(),
                         metadata={
                             "dataset": "c3d",
                             "source_file": item.path.relative_to(root).as_posix(),

@@ -381,7 +381,7 @@ class UiprmdDataset(psmkit.DatasetSource):
                             q=processed.q,
                             joint_names=ARM_JOINTS,
                             label="correct" if episode.correct else "erroneous",
-                            signals={"trunk_tilt": processed.trunk_tilt},
+                            signals=processed.signals(),
                             metadata=metadata,
                             name=episode.name,
                         )

@@ -142,9 +142,11 @@ class TrunkTilt(EvaluationObjective):
             return cached[1], cached[2]
         tilt = np.asarray(demo.signals["trunk_tilt"], dtype=float)[profile.start : profile.stop]
         change = tilt - tilt[: self.start_samples].mean()
-        x, keep = np.unique(profile.x, return_index=True)
-        self._cache[demo] = (profile, x, change[keep])
-        return x, change[keep]
+        # where the monotone phase pools samples (rest, a hesitation), the pool's mean
+        x, inverse = np.unique(profile.x, return_inverse=True)
+        pooled = np.bincount(inverse, change, minlength=x.size) / np.bincount(inverse, minlength=x.size)
+        self._cache[demo] = (profile, x, pooled)
+        return x, pooled
 
     def values(self, basis, space, demo, x):
         phase, change = self.curve(space, demo)

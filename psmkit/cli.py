@@ -210,20 +210,24 @@ def _run(
     mean = metrics["mean_auroc"]
     console.print(f"mean AUROC {'n/a' if mean is None else f'{mean:.3f}'}")
     summary = metrics.get("summary") or {}
-    if summary.get("rmse") or summary.get("auroc"):
-        overview = Table(title="summary: means over exercises")
-        for column in ("", "RMSE [rad]", "DTW", "duration [s]", "AUROC", "spread correct"):
-            overview.add_column(column, justify="left" if not column else "right")
-        names = list(dict.fromkeys([*summary.get("rmse", {}), *summary.get("auroc", {})]))
-        for name in names:
-            overview.add_row(
-                name,
-                *(
-                    f"{summary[key][name]:.4g}" if name in summary.get(key, {}) else ""
-                    for key in ("rmse", "dtw", "duration", "auroc", "spread_correct")
-                ),
-            )
+    # two narrow tables (they fit 80 columns); every number is in metrics.json
+    if summary.get("rmse"):
+        overview = Table(title="reproduction: means over exercises")
+        for column in ("model", "RMSE [rad]", "DTW", "duration [s]"):
+            overview.add_column(column, justify="left" if column == "model" else "right")
+        for name in summary["rmse"]:
+            overview.add_row(name, *(f"{summary[key][name]:.4g}" if name in summary.get(key, {}) else "" for key in ("rmse", "dtw", "duration")))
         console.print(overview)
+    if summary.get("auroc"):
+        overview = Table(title="grading: AUROC, means over exercises")
+        keys = [k for k in ("auroc", "auroc_within", "auroc_cross", "auroc_cohort") if summary.get(k)]
+        labels = {"auroc": "all graded", "auroc_within": "within", "auroc_cross": "cross", "auroc_cohort": "cohort"}
+        for column in ("evaluator", *(labels[k] for k in keys)):
+            overview.add_column(column, justify="left" if column == "evaluator" else "right")
+        for name in summary["auroc"]:
+            overview.add_row(name, *(f"{summary[key][name]:.3f}" if name in summary.get(key, {}) else "" for key in keys))
+        console.print(overview)
+    if summary:
         limited = summary.get("limited_duration", {})
         if limited:
             console.print(

@@ -8,7 +8,10 @@ the same again under the phase-velocity limit and the robot's limits.
 
 Experiment 2, evaluation: every evaluator (the model's own and the
 baselines) scores the correct and the erroneous executions; per set the
-min, max, mean and spread of the log penalties, and the AUROC.
+min, max, mean and spread of the log penalties, and the AUROC. Where the
+demonstrations name several people (``metadata["subject"]``), the grading
+protocols of :mod:`psmkit.protocols` too: within a person, across people
+(each person as the therapist) and against a cohort of the others.
 
 Both return JSON-friendly dicts, plus the few trajectories and evaluations
 the figures need (kept under keys starting with ``_``, which are not
@@ -29,6 +32,7 @@ from psmkit.demonstration import Demonstration, Trajectory
 from psmkit.errors import ConfigError, PsmkitError
 from psmkit.metrics import auroc, dtw_distance, log_summary, rmse_normalised
 from psmkit.phase import principal_axes
+from psmkit.protocols import GradingSet, grading_sets, people_of, protocol_auroc
 from psmkit.registry import Registry, load_registry
 
 __all__ = ["reproduction_study", "evaluation_study", "phase_speed"]
@@ -173,7 +177,9 @@ def evaluation_study(
 ) -> dict[str, Any]:
     """Experiment 2 on one exercise.
 
-    ``settings["baselines"]`` names the evaluators scored beside the model's own.
+    ``settings["baselines"]`` names the evaluators scored beside the model's own;
+    ``settings["protocols"]`` the grading protocols run where several people are
+    present (default within, cross and cohort; an empty list runs none).
     """
     if trained.evaluator is None:
         raise ConfigError("the main job grades executions: choose an evaluator (psmkit plugins lists them)")
@@ -204,4 +210,51 @@ def evaluation_study(
             "penalties": by_label,
             "score_ms": 1000.0 * timings[name],
         }
+    protocols = settings.get("protocols", ("within", "cross", "cohort"))
+    if protocols and len(people_of(demos)) > 1:
+        sets = grading_sets(demos, protocols)
+        specs = {trained.evaluator.name: trained.config.get("evaluator") or trained.evaluator.name}
+        specs.update({name: name for name in settings.get("baselines", []) if name not in specs})
+        for name, spec in specs.items():
+            grade = _protocol_grader(spec, trained, registry)
+            results[name]["protocols"] = protocol_auroc(sets, grade, negative_label, positive_label)
     return {"evaluators": results, "_evaluations": scored, "_graded": graded}
+
+
+def _protocol_grader(spec: Any, trained: TrainedModel, registry: Registry) -> Any:
+    """``grading_set -> penalties``: the evaluator fitted on the set's training demonstrations.
+
+    An evaluator that needs a model gets the configured model trained on them;
+    one that grades the demonstrations themselves (``supports_model(None)`` is None) is fitted alone.
+    """
+    config = {k: v for k, v in trained.config.items() if k in ("model", "objectives", "learner")}
+
+    def grade(grading_set: GradingSet) -> list[float]:
+        training = [d.with_(label="therapist") for d in grading_set.training]
+        evaluator = _build_evaluator(spec, registry)
+        try:
+            if evaluator.supports_model(None) is None:
+                evaluator.fit(training)
+            else:
+                model = train(training, model=config.get("model", trained.model.name), objectives=config.get("objectives"),
+                              learner=config.get("learner"), evaluator=None, registry=registry).model
+                evaluator.fit(training, model)
+        except PsmkitError as error:
+            log.warning("grading protocol %s %s: %s", grading_set.protocol, grading_set.person, error)
+            return [float("nan")] * len(grading_set.graded)
+        penalties = []
+        for demo in grading_set.graded:
+            try:
+                penalties.append(float(evaluator.score(demo).penalty))
+            except PsmkitError:
+                penalties.append(float("nan"))
+        return penalties
+
+    return grade
+
+
+def _build_evaluator(spec: Any, registry: Registry) -> Any:
+    if isinstance(spec, str):
+        return registry.create("evaluator", spec)
+    options = dict(spec)
+    return registry.create("evaluator", str(options.pop("name")), **options)

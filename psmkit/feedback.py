@@ -52,6 +52,9 @@ class Finding:
         Signed deviation from the therapist: radians for angles, a fraction for ratios (``unit``).
     unit : str
         ``"rad"`` or ``"fraction"``.
+    text : str or None
+        The sentence itself, from the family that flagged it (may hold ``{part}``);
+        None: a sentence from :data:`TEMPLATES`.
     """
 
     group: str
@@ -60,6 +63,7 @@ class Finding:
     joint: str | None = None
     amount: float | None = None
     unit: str = "rad"
+    text: str | None = None
 
 
 #: Message templates by group.
@@ -152,7 +156,9 @@ def _part(interval: tuple[float, float] | None) -> str:
 
 
 def message(finding: Finding) -> str:
-    """The sentence for one finding (see :data:`TEMPLATES`)."""
+    """The sentence for one finding: its own ``text``, or one of :data:`TEMPLATES`."""
+    if finding.text is not None:
+        return " ".join(finding.text.replace("{part}", _part(finding.interval)).split())
     amount = finding.amount if finding.amount is not None else 0.0
     fields = {
         "group": finding.group.replace("_", " "),

@@ -301,6 +301,12 @@ class BasisObjective(_Named, ABC):
     distributed: ClassVar[bool] = True
     #: Names of the ``demo.signals`` the family needs (e.g. ``("trunk_tilt",)``).
     requires: ClassVar[tuple[str, ...]] = ()
+    #: How much correct executions of *different people* differ in this family's deviation,
+    #: in the deviation's unit (radians for angles); graders add its square to the spread.
+    #: None: no such tolerance (the spread is the training demonstrations' own).
+    tolerance: ClassVar[float | None] = None
+    #: The unit of the family's deviation: "rad" for angles, else e.g. "fraction".
+    unit: ClassVar[str] = "rad"
 
     @property
     def options(self) -> dict[str, Any]:
@@ -336,6 +342,34 @@ class BasisObjective(_Named, ABC):
         """``v(x)`` for one of this family's bases at phases ``x``, shape (len(x),)."""
         return np.zeros(np.shape(x))
 
+    def deviation(
+        self,
+        basis: Basis,
+        space: CharacteristicSpace,
+        demo: Demonstration,
+        x: np.ndarray | None,
+        values: np.ndarray | float,
+        desired: np.ndarray | float,
+    ) -> np.ndarray | float:
+        """The signed deviation a basis squares: the demonstration's ``values`` against ``desired``.
+
+        Distributed families get the phases ``x`` (shape (m,)) and arrays of that
+        shape; scalar families ``x=None`` and floats. Default ``values - desired``;
+        a family overrides it where a plain difference is not what is judged (a
+        one-sided shortfall, a weight that depends on the pose).
+        """
+        return values - desired
+
+    def feedback_text(self, basis: Basis, own: float, desired: float, demo: Demonstration | None = None) -> str | None:
+        """A sentence for a flagged deviation of one of this family's bases, or None (a generic one).
+
+        ``own`` and ``desired`` are the demonstration's characteristic and the desired
+        value where it deviates most (scalar families: the two values); ``demo`` the
+        graded demonstration. The text may hold ``{part}``, replaced by where in the
+        movement (e.g. "in 40-60% of the movement").
+        """
+        return None
+
     def expert_desired(self, basis: Basis, space: CharacteristicSpace, x: np.ndarray) -> np.ndarray:
         """The desired value the expert side is measured against, shape (len(x),).
 
@@ -362,10 +396,14 @@ class BasisObjective(_Named, ABC):
         if missing:
             raise ConfigError(f"demonstration {demo.name!r} lacks the signal(s) {missing} that {self.name!r} needs")
         if not self.distributed:
-            return float((self.value(basis, space, demo) - self.expert_desired(basis, space, np.zeros(1))[0]) ** 2)
+            desired = float(self.expert_desired(basis, space, np.zeros(1))[0])
+            return float(self.deviation(basis, space, demo, None, self.value(basis, space, demo), desired) ** 2)
         low, high = space.segment_domain(basis.segment, demo=demo, domain=domain)
         return basis_integral(
-            lambda x: self.values(basis, space, demo, x) - self.expert_desired(basis, space, x), low, high
+            lambda x: self.deviation(
+                basis, space, demo, x, self.values(basis, space, demo, x), self.expert_desired(basis, space, x)
+            ),
+            low, high,
         )
 
     def model_quadratic(

@@ -147,6 +147,7 @@ def run_experiment(
         penalties = graded["evaluators"][primary]["penalties"]
         results[exercise] = {
             "auroc": graded["evaluators"][primary]["auroc"],
+            "protocols": {p: v["mean"] for p, v in graded["evaluators"][primary].get("protocols", {}).items()},
             "n_demonstrations": {label: len(values) for label, values in penalties.items()},
             "penalties": penalties,
             "mean_penalty": {label: float(np.mean(values)) for label, values in penalties.items()},
@@ -188,7 +189,10 @@ def run_experiment(
 
 def _summary(reproduction: Mapping[str, Any], evaluation: Mapping[str, Any]) -> dict[str, Any]:
     """Means over exercises: RMSE, DTW and duration per model, AUROC and spread per evaluator."""
-    summary: dict[str, Any] = {"rmse": {}, "dtw": {}, "duration": {}, "auroc": {}, "spread_correct": {}, "limited_duration": {}}
+    summary: dict[str, Any] = {
+        "rmse": {}, "dtw": {}, "duration": {}, "auroc": {}, "spread_correct": {}, "limited_duration": {},
+        "auroc_within": {}, "auroc_cross": {}, "auroc_cohort": {},
+    }
     for result in reproduction.values():
         for model, entry in result["models"].items():
             for key in ("rmse", "dtw", "duration"):
@@ -202,6 +206,8 @@ def _summary(reproduction: Mapping[str, Any], evaluation: Mapping[str, Any]) -> 
         for evaluator, entry in result.items():
             if entry.get("auroc") is not None:
                 summary["auroc"].setdefault(evaluator, []).append(entry["auroc"])
+            for protocol, value in (entry.get("protocols") or {}).items():
+                summary[f"auroc_{protocol}"].setdefault(evaluator, []).append(value["mean"])
             if entry.get("spread_correct") is not None:
                 summary["spread_correct"].setdefault(evaluator, []).append(entry["spread_correct"])
     return {key: {name: float(np.mean(values)) for name, values in table.items()} for key, table in summary.items()}

@@ -71,6 +71,7 @@ __all__ = [
     "arm_vectors",
     "arm_elevation",
     "trunk_tilt",
+    "trunk_lean",
     "wrist_travel",
     "detect_side",
     "mirror_markers",
@@ -336,6 +337,36 @@ def trunk_tilt(
     vertical = np.asarray(vertical, dtype=float)
     vertical = vertical / np.linalg.norm(vertical)
     return np.arccos(np.clip(frame[:, :, 2] @ vertical, -1.0, 1.0))
+
+
+def trunk_lean(frame: np.ndarray, vertical: np.ndarray | tuple[float, float, float] = (0.0, 0.0, 1.0)) -> np.ndarray:
+    """The thorax's lean from vertical, split into forward and sideways [rad].
+
+    The thorax up axis ``u`` against the lab vertical ``z``, measured along the
+    horizontal forward and lateral axes of the thorax at the first sample (so it
+    does not depend on where the person faces in the lab): forward
+    ``atan2(u.f0, u.z)`` (+ forward) and sideways ``atan2(-u.L0, u.z)`` (+ away
+    from the moving arm; L points to the moving side).
+
+    Parameters
+    ----------
+    frame : array, shape (T, 3, 3)
+        From :func:`thorax_frame` (columns f, L, u).
+
+    Returns
+    -------
+    array, shape (T, 2)
+        Sagittal and frontal lean [rad].
+    """
+    vertical = np.asarray(vertical, dtype=float)
+    vertical = vertical / np.linalg.norm(vertical)
+    forward, lateral, up = frame[0, :, 0], frame[0, :, 1], frame[:, :, 2]
+    forward = forward - (forward @ vertical) * vertical
+    lateral = lateral - (lateral @ vertical) * vertical
+    forward = forward / np.linalg.norm(forward)
+    lateral = lateral / np.linalg.norm(lateral)
+    height = up @ vertical
+    return np.column_stack([np.arctan2(up @ forward, height), np.arctan2(-(up @ lateral), height)])
 
 
 def _path_length(points: np.ndarray, visible: np.ndarray) -> float:

@@ -52,7 +52,7 @@ from psmkit.errors import (  # noqa: F401 - re-exported for loaders and tests
     UnusableEpisodeError,
 )
 from psmkit.interfaces import DroppedItem
-from psmkit.kinematics import arm_kinematics, detect_side
+from psmkit.kinematics import arm_kinematics, detect_side, trunk_lean
 
 __all__ = [
     "empty_dataset_error",
@@ -845,6 +845,9 @@ class ArmEpisode:
         Arm angles [rad] (:data:`psmkit.kinematics.ARM_JOINTS`).
     trunk_tilt : array, shape (T,)
         Thorax tilt from vertical [rad].
+    trunk_lean : array, shape (T, 2)
+        The thorax's lean forward and sideways (away from the moving arm) [rad]
+        (:func:`psmkit.kinematics.trunk_lean`, in the heading of the crop's first sample).
     side : str
         Moving arm.
     metadata : dict
@@ -859,6 +862,15 @@ class ArmEpisode:
     trunk_tilt: np.ndarray
     side: str
     metadata: dict[str, Any] = field(default_factory=dict)
+    trunk_lean: np.ndarray | None = None
+
+    def signals(self) -> dict[str, np.ndarray]:
+        """The episode's signals for a :class:`~psmkit.Demonstration`: the tilt and, when known, the lean."""
+        signals = {"trunk_tilt": self.trunk_tilt}
+        if self.trunk_lean is not None:
+            signals["trunk_lean_sagittal"] = self.trunk_lean[:, 0]
+            signals["trunk_lean_frontal"] = self.trunk_lean[:, 1]
+        return signals
 
 
 def process_arm_episode(
@@ -1020,6 +1032,7 @@ def process_arm_episode(
         crop_start=int(start),
         crop_stop=int(stop),
         crop_start_s=float(t[start] - t[0]),
+        main_motion=motion,
         preprocessing=steps,
     )
     return ArmEpisode(
@@ -1028,4 +1041,5 @@ def process_arm_episode(
         trunk_tilt=arm.trunk_tilt[start:stop],
         side=side,
         metadata=metadata,
+        trunk_lean=trunk_lean(arm.frame[start:stop], tuple(vertical)),
     )

@@ -102,6 +102,25 @@ def write_report(metrics: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], 
                     f"{_fmt(entry['spread_correct'], 3)} | {entry['score_ms']:.1f} |"
                 )
         lines.append("")
+        protocols = [(exercise, evaluator, entry["protocols"]) for exercise, result in evaluation.items()
+                     for evaluator, entry in result.items() if entry.get("protocols")]
+        if protocols:
+            lines += [
+                "Grading people the reference has never seen (the demonstrations name several people): "
+                "AUROC within a person (trained on their own first 3 correct repetitions), across people "
+                "(each person in turn as the therapist, graded on everyone else; mean and worst therapist) "
+                "and against a cohort (trained on everyone else, graded on the held-out person).",
+                "",
+                "| exercise | evaluator | within | cross (worst) | cohort |",
+                "|---|---|---|---|---|",
+            ]
+            for exercise, evaluator, result in protocols:
+                cross = result.get("cross") or {}
+                lines.append(
+                    f"| {exercise} | {evaluator} | {_fmt((result.get('within') or {}).get('mean'))} | "
+                    f"{_fmt(cross.get('mean'))} ({_fmt(cross.get('min'), 2)}) | {_fmt((result.get('cohort') or {}).get('mean'))} |"
+                )
+            lines.append("")
         if "penalties" in figures:
             lines += [f"![log penalties]({figures['penalties']})", ""]
         lines += [f"![{key}]({name})" for key, name in figures.items() if key.startswith("feedback/")]

@@ -161,7 +161,7 @@ def test_kept_episodes_and_labels(m07):
     assert labels["m07_s01_e01_inc"] == "erroneous"
     for demo in demos.values():
         assert demo.joint_names == ARM_JOINTS
-        assert set(demo.signals) == {"trunk_tilt"}
+        assert set(demo.signals) == {"trunk_tilt", "trunk_lean_sagittal", "trunk_lean_frontal"}
 
 
 def test_nothing_is_dropped_silently(m07):

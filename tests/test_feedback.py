@@ -60,7 +60,7 @@ def test_feedback_keeps_flagged_findings_worst_first():
 @pytest.fixture(scope="module")
 def lateral_raise():
     demos = psmkit.load_dataset("synthetic", exercise="lateral_raise")
-    return psmkit.train(demos), {d.name: d for d in demos}
+    return psmkit.train(demos, evaluator={"name": "psm_penalty", "progress": "phase"}), {d.name: d for d in demos}
 
 
 def _degrees(text: str) -> float:

@@ -47,8 +47,9 @@ def test_reference_learner_is_pinned_degenerate_and_its_ratio_undefined_at_the_l
     f is positively homogeneous (f(a w) = a f(w)) and from w = 1 (f = -48)
     L-BFGS-B climbs to f = 1e-4, i.e. to weights under which the optimal PSM
     from each demonstration's start costs as much as the demonstration itself:
-    f is 0 up to 2e-6 of f(1), as it is at w = 0. It lands on the box boundary
-    (largest weight 1) with 25-33 of 55 weights exactly 0 and a weight sum of 5.5.
+    f is 0 up to about 1e-5 of f(1), as it is at w = 0. It ends near the box boundary
+    (largest weight 0.99-1) with 25-33 of 55 weights exactly 0 and a weight sum of 5.5-6;
+    where exactly moves with 1e-16 changes of the expert values (degenerate).
     The sign of f there is not robust: the supremum is 0 (at w = 0) or, where
     some direction has f > 0 as here, on the box's boundary by homogeneity.
     The ratio w^T J^e / w^T J^m is defined for the returned weights, but is
@@ -59,10 +60,10 @@ def test_reference_learner_is_pinned_degenerate_and_its_ratio_undefined_at_the_l
     f = _objective(problem, learned.weights)
     start = _objective(problem, np.ones(len(problem.basis_names)))
     assert start == pytest.approx(-48.2, abs=0.1)
-    assert abs(f) < 1e-3 and abs(f) < 1e-5 * abs(start)
+    assert abs(f) < 1e-3 and abs(f) < 2e-5 * abs(start)  # 1.1e-5 since the phase is the isotonic fit
     assert learned.record[-1]["objective"] == pytest.approx(f, abs=1e-9)
-    # the weight sum moves with 1e-16 changes in the expert values (5.5 and 6.0 measured): degenerate
-    assert learned.weights.max() == 1.0 and 4.0 <= learned.weights.sum() <= 8.0
+    # where on the (nearly) boundary moves with 1e-16 changes in the expert values: degenerate
+    assert 0.95 <= learned.weights.max() <= 1.0 and 3.0 <= learned.weights.sum() <= 8.0
     # many weights exactly 0; which and how many is not unique at a degenerate optimum
     # (25 and 33 measured, moving with 1e-10 changes in the expert curves)
     assert 15 <= int(np.sum(learned.weights <= 1e-12)) <= 45
@@ -71,12 +72,12 @@ def test_reference_learner_is_pinned_degenerate_and_its_ratio_undefined_at_the_l
         assert _objective(problem, scale * learned.weights) == pytest.approx(scale * f, rel=1e-4, abs=1e-9)
     model.set_weights(learned)
     demos = problem.demos
-    ratio = psmkit.load_registry().create("evaluator", "psm_penalty", mode="ratio", domain="own", aggregation="sum")
+    ratio = psmkit.load_registry().create("evaluator", "psm_penalty", progress="phase", mode="ratio", domain="own", aggregation="sum")
     penalty = ratio.fit(demos, model).score(demos[0]).penalty
     assert np.isfinite(penalty) and penalty > 0
     model.set_weights(psmkit.LearnedWeights(np.zeros(len(problem.basis_names)), problem.basis_names, "zero"))
     with pytest.raises(ConfigError, match="0/0"):
-        psmkit.load_registry().create("evaluator", "psm_penalty", mode="ratio", domain="own", aggregation="sum").fit(demos, model)
+        psmkit.load_registry().create("evaluator", "psm_penalty", progress="phase", mode="ratio", domain="own", aggregation="sum").fit(demos, model)
 
 
 def test_cutting_plane_gap_decreases_to_tolerance(table1):

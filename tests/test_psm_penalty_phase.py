@@ -1,4 +1,4 @@
-"""The psm_penalty evaluator on the built-in set: AUROC, what it points to, curves, files."""
+"""psm_penalty along the PSM's phase (progress: phase) on the built-in set: AUROC, what it points to, curves, files."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import psmkit
 from psmkit.errors import ConfigError
 
 EXERCISES = ("shoulder_press", "lateral_raise", "forward_raise", "scaption")
+PHASE = {"name": "psm_penalty", "progress": "phase"}
 #: Injected error -> the groups that reveal it (synthetic docs: path drift shows in direction *and* position).
 REVEALED_BY = {
     "reduced_range": ("range", "position"),
@@ -35,7 +36,7 @@ def graded():
     out = {}
     for exercise in EXERCISES:
         demos = psmkit.load_dataset("synthetic", exercise=exercise)
-        trained = psmkit.train(demos, registry=registry)
+        trained = psmkit.train(demos, evaluator=PHASE, registry=registry)
         test = [d for d in demos if d.label in ("correct", "erroneous")]
         out[exercise] = (trained, test, psmkit.evaluate(trained, test))
     return out
@@ -95,7 +96,7 @@ def test_breakdown_curves_and_time(graded):
     # integral (the mean z): ln(1 + its integral) is the group penalty (on a fine grid: the
     # acceleration profile and effort have sharp features that 101 points resolve to ~20%).
     training = [d for d in psmkit.load_dataset("synthetic", exercise="lateral_raise") if d.label == "therapist"]
-    fine = psmkit.load_registry().create("evaluator", "psm_penalty", curve_points=2001).fit(training, trained.model)
+    fine = psmkit.load_registry().create("evaluator", "psm_penalty", progress="phase", curve_points=2001).fit(training, trained.model)
     evaluation = fine.score(test[0])
     for group, curve in evaluation.curves.items():
         integral = float(np.sum(0.5 * (curve.values[1:] + curve.values[:-1]) * np.diff(curve.phase)))
@@ -144,7 +145,7 @@ def test_a_demonstration_that_never_advances_is_graded_not_refused(graded):
 def test_other_modes_grade(graded, options):
     trained, test, _ = graded["shoulder_press"]
     training = [d for d in psmkit.load_dataset("synthetic", exercise="shoulder_press") if d.label == "therapist"]
-    evaluator = psmkit.load_registry().create("evaluator", "psm_penalty", **options).fit(training, trained.model)
+    evaluator = psmkit.load_registry().create("evaluator", "psm_penalty", progress="phase", **options).fit(training, trained.model)
     scores = np.array([evaluator.score(d).penalty for d in test[:10] + test[-10:]])
     assert np.all(np.isfinite(scores)) and np.all(scores > 0)
 
@@ -152,8 +153,8 @@ def test_other_modes_grade(graded, options):
 def test_options_are_validated():
     registry = psmkit.load_registry()
     with pytest.raises(ConfigError, match="mode"):
-        registry.create("evaluator", "psm_penalty", mode="other")
+        registry.create("evaluator", "psm_penalty", progress="phase", mode="other")
     with pytest.raises(ConfigError, match="domain: own"):
-        registry.create("evaluator", "psm_penalty", mode="ratio")
+        registry.create("evaluator", "psm_penalty", progress="phase", mode="ratio")
     with pytest.raises(ConfigError, match="before fit"):
-        registry.create("evaluator", "psm_penalty").score(psmkit.load_dataset("synthetic", exercise="scaption")[0])
+        registry.create("evaluator", "psm_penalty", progress="phase").score(psmkit.load_dataset("synthetic", exercise="scaption")[0])

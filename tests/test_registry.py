@@ -84,7 +84,7 @@ def test_builtin_plugins_load_first_and_say_where_they_come_from():
 
 def test_unknown_name_lists_the_known_ones():
     registry = psmkit.load_registry(autoload=False, plugins=[plugin_registering(AlphaObjective, BetaObjective)])
-    with pytest.raises(psmkit.PluginNotFoundError, match=r"no objective named 'gamma'; known: .*alpha, beta") as info:
+    with pytest.raises(psmkit.PluginNotFoundError, match=r"no objective named 'gamma'; known: .*alpha, .*beta") as info:
         registry.get("objective", "gamma")
     assert isinstance(info.value, KeyError) and str(info.value).startswith("no objective")
     with pytest.raises(psmkit.PluginNotFoundError, match=r"unknown plugin kind 'widget'; kinds are \['constraint'"):

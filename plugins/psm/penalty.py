@@ -1,16 +1,44 @@
-"""Evaluator plugin ``psm_penalty``: grade a demonstration by the PSM's basis objectives.
+"""Evaluator plugin ``psm_penalty``: grade a demonstration by weighted basis objectives.
 
-Every basis is one characteristic on one segment of the phase (the model's
-effort, kinetic energy, position, direction and curvature, with the learned
-weights) or an evaluation-only family (``trunk_tilt``, ``range_of_motion``,
-``start_posture`` from :mod:`psmkit_plugins.grading_families`, or any
-registered objective with the same protocol). For demonstration d,
-``J_b(d) = integral over the segment of (g_d(x) - v(x))^2 dx`` with ``g_d`` its
-characteristic and ``v`` the training demonstrations' mean (scalar bases:
-``(g_d - v)^2``).
+Every basis is one characteristic on one segment of a movement's progress, or
+one number per demonstration. For demonstration d the basis value is
+``J_b(d) = integral over the segment of dev(g_d(x), v(x))^2 dx`` with ``g_d`` its
+characteristic, ``v`` the training demonstrations' mean (every person counted
+the same) and ``dev`` the family's deviation (a difference unless the family
+says otherwise); scalar bases ``dev(g_d, v)^2``.
+
+Two progress variables (``progress``):
+
+``anatomical`` (default)
+    The exercise's main anatomical angle (elevation, or axial rotation for a
+    rotation exercise) as a fraction of the reference range
+    (:class:`psmkit.anatomy.AnatomicalSpace`), with the anatomical families of
+    :mod:`psmkit_plugins.anatomy` (range of motion, trunk lean, plane of
+    elevation, elbow, held elevation, axial rotation, tempo). They mean the same
+    for every person, so the grade transfers to people the library has never
+    seen; no model is needed (any model's training demonstrations work). Spreads
+    ``sigma_b^2 = spread_factor * D_b + tau_b^2``: ``D_b`` the training set's
+    leave-one-out spread (per repetition for one therapist, per *person* when
+    the training set holds at least 3 people, ``metadata["subject"]``: then it
+    is the between-person spread), ``tau_b`` the family's tolerance, how much
+    correct executions of different people differ. ``J_b`` is the mean over the
+    segment (the integral over its nominal width).
+``phase``
+    The PSM's own phase with its bases (effort, kinetic energy, position,
+    direction, curvature) and the families of
+    :mod:`psmkit_plugins.grading_families`: the published method's side, which
+    is perfect within a person and weak across people (docs/evaluation.md).
 
 Options (``conf/evaluator/psm_penalty.yaml``; defaults chosen by measurement, docs/evaluation.md)
 ---------------------------------------------------------------------------------------------
+progress : "anatomical" (default) or "phase"
+motion : "auto" (default), "elevation" or "rotation"
+    The exercise's main motion (anatomical progress): ``metadata["main_motion"]``
+    of the training demonstrations, else the humerothoracic angle that moves most.
+n_segments : int, default 5
+    Segments of the anatomical progress.
+cohort : "auto" (default), true or false
+    Leave one *person* out for the spreads when the training set holds at least 3 people.
 mode : "deviation" (default) or "ratio"
     ``deviation``: the weighted deviation from the expert, ``w^T J^e``.
     ``ratio``: the published ``w^T J^e / w^T J^m`` (eq. 20), ``J^m`` the optimal
@@ -37,24 +65,33 @@ weights : "consistency" (default) or "model"
     ``w_b spread_b`` (evaluation-only bases keep ``1 / spread_b``).
 groups : list of str
     The groups the total penalty sums (the breakdown reports every group).
-    Default: position, direction, curvature, trunk_tilt, range and
-    acceleration_profile; effort, kinetic energy (tempo) and the absolute start
-    posture are personal style that does not transfer across people, and are
-    reported, not summed.
+    Default (anatomical): range, trunk, lean_peak, plane, elbow, hold, start,
+    elbow_flexion and rhythm; axial rotation and tempo are reported, not summed. Default (phase): position,
+    direction, curvature, trunk_tilt, range and acceleration_profile; effort,
+    kinetic energy (tempo) and the absolute start posture are personal style
+    that does not transfer across people, and are reported, not summed.
 families : list of str or {name: ..., options}
-    Evaluation-only objective families to add (default trunk_tilt,
-    acceleration_profile, range_of_motion, start_posture).
+    Evaluation-only objective families (default (anatomical): anatomical_range,
+    trunk_lean, lean_peak, plane_of_elevation, elbow_change, elevation_hold,
+    axial_change, tempo, start_angles, elbow_flexion, rhythm; (phase): trunk_tilt, acceleration_profile,
+    range_of_motion, start_posture).
 reference : "expert" (default) or "model"
     Desired values of the model's bases in ``deviation`` mode: the training
     mean, or the model's own (e.g. the ``paper`` preset's q^N).
 shrinkage : float, default 0.5
-spread_factor : float, default 4
-    Other people vary more than the therapist's own repetitions (about twice
-    the amplitude, four times the squared deviation).
+spread_factor : float, default 1 (anatomical) or 4 (phase)
+    Factor on the training set's own spread. (phase: other people vary more
+    than the therapist's own repetitions, about twice the amplitude, four times
+    the squared deviation.)
+tolerance_scale : float, default 1
+    Factor on every family's tolerance (anatomical).
 range_tolerance : float, default 0.05
-    Floor of the range-of-motion spread: 5% of the therapist's range.
-tolerances : mapping of group to degrees, default {trunk_tilt: 1}
-    Floors of the spread of angle characteristics (``tol^2`` times the segment width).
+    (phase) Floor of the range-of-motion spread: 5% of the therapist's range.
+tolerances : mapping of group to value
+    (anatomical) Overrides of the families' tolerances ``tau``: degrees for
+    angles, a fraction for the range, a log ratio for tempo.
+    (phase, default {trunk_tilt: 1}) Floors of the spread of angle
+    characteristics [deg] (``tol^2`` times the segment width).
 threshold_factor, flag_z, thresholds, feedback_groups : feedback
     A group in ``feedback_groups`` (default: ``groups`` and ``start``) is
     flagged when its penalty exceeds ``threshold_factor`` times the largest of
@@ -85,11 +122,13 @@ from typing import Any
 import numpy as np
 
 import psmkit
+from psmkit.anatomy import AnatomicalSpace
 from psmkit.errors import ConfigError, PhaseMonotonicityError, TooFewSamplesError
 from psmkit.feedback import Finding, feedback, flagged_interval, learn_thresholds
+from psmkit.kinematics import ARM_JOINTS
 from psmkit.objectives import basis_integrals, shrunk_spread
 
-__all__ = ["PSMPenalty", "DEFAULT_GROUPS", "DEFAULT_FAMILIES"]
+__all__ = ["PSMPenalty", "DEFAULT_GROUPS", "DEFAULT_FAMILIES", "ANATOMICAL_FAMILIES", "ANATOMICAL_GROUPS"]
 
 log = logging.getLogger("psmkit.evaluators")
 
@@ -103,10 +142,20 @@ DEFAULT_GROUPS: tuple[str, ...] = (
 RATIO_GROUPS: tuple[str, ...] = ("effort", "kinetic_energy", "position", "direction", "curvature")
 #: Evaluation-only families added by default.
 DEFAULT_FAMILIES: tuple[str, ...] = ("trunk_tilt", "acceleration_profile", "range_of_motion", "start_posture")
+#: The anatomical progress's families and the groups its total sums (docs/evaluation.md).
+ANATOMICAL_FAMILIES: tuple[str, ...] = (
+    "anatomical_range", "trunk_lean", "lean_peak", "plane_of_elevation", "elbow_change", "elevation_hold",
+    "axial_change", "tempo", "start_angles", "elbow_flexion", "rhythm",
+)
+ANATOMICAL_GROUPS: tuple[str, ...] = (
+    "range", "trunk", "lean_peak", "plane", "elbow", "hold", "start", "elbow_flexion", "rhythm",
+)
 #: Smallest deviations [deg] that count, per group: floors of the therapist's spread (three
 #: demonstrations can be nearly identical by chance).
 DEFAULT_TOLERANCES: dict[str, float] = {"trunk_tilt": 1.0}
 
+_PROGRESS = ("anatomical", "phase")
+_MOTIONS = ("auto", "elevation", "rotation")
 _MODES = ("deviation", "ratio")
 _DOMAINS = ("union", "own")
 _AGGREGATIONS = ("log_mean", "log_groups", "sum")
@@ -147,6 +196,11 @@ class PSMPenalty(psmkit.Evaluator):
 
     def __init__(
         self,
+        progress: str = "anatomical",
+        motion: str = "auto",
+        n_segments: int = 5,
+        cohort: str | bool = "auto",
+        tolerance_scale: float = 1.0,
         mode: str = "deviation",
         domain: str = "union",
         aggregation: str = "log_mean",
@@ -155,7 +209,7 @@ class PSMPenalty(psmkit.Evaluator):
         families: Sequence[Any] | None = None,
         reference: str = "expert",
         shrinkage: float = 0.5,
-        spread_factor: float = 4.0,
+        spread_factor: float | None = None,
         range_tolerance: float = 0.05,
         tolerances: Mapping[str, float] | None = None,
         threshold_factor: float = 2.0,
@@ -166,11 +220,27 @@ class PSMPenalty(psmkit.Evaluator):
         max_messages: int = 3,
     ) -> None:
         for option, value, allowed in (
+            ("progress", progress, _PROGRESS), ("motion", motion, _MOTIONS),
             ("mode", mode, _MODES), ("domain", domain, _DOMAINS), ("aggregation", aggregation, _AGGREGATIONS),
             ("weights", weights, _WEIGHTS), ("reference", reference, _REFERENCES),
         ):
             if value not in allowed:
                 raise ConfigError(f"psm_penalty: {option} must be one of {list(allowed)}, got {value!r}")
+        anatomical = progress == "anatomical"
+        if anatomical and (mode != "deviation" or weights != "consistency" or reference != "expert"):
+            raise ConfigError(
+                "psm_penalty: the anatomical progress grades deviations from the reference with spreads "
+                "(mode: deviation, weights: consistency, reference: expert); the published ratio and the "
+                "learned weights need the PSM's phase: set progress: phase"
+            )
+        if cohort not in ("auto", True, False):
+            raise ConfigError(f"psm_penalty: cohort must be 'auto', true or false, got {cohort!r}")
+        if not int(n_segments) >= 1:
+            raise ConfigError(f"psm_penalty: n_segments must be at least 1, got {n_segments}")
+        if not tolerance_scale >= 0:
+            raise ConfigError(f"psm_penalty: tolerance_scale must not be negative, got {tolerance_scale}")
+        if spread_factor is None:
+            spread_factor = 1.0 if anatomical else 4.0
         if mode == "ratio" and (domain != "own" or aggregation != "sum"):
             raise ConfigError(
                 "psm_penalty: mode 'ratio' is the published w^T J^e / w^T J^m over the demonstration's own "
@@ -182,24 +252,28 @@ class PSMPenalty(psmkit.Evaluator):
             raise ConfigError(f"psm_penalty: spread_factor must be positive, got {spread_factor}")
         if range_tolerance < 0:
             raise ConfigError(f"psm_penalty: range_tolerance must not be negative, got {range_tolerance}")
-        tolerances = dict(DEFAULT_TOLERANCES if tolerances is None else tolerances)
+        tolerances = dict((DEFAULT_TOLERANCES if not anatomical else {}) if tolerances is None else tolerances)
         for group, value in tolerances.items():
             if not value >= 0:
                 raise ConfigError(f"psm_penalty: the tolerance of {group!r} must not be negative, got {value}")
         if curve_points < 3:
             raise ConfigError(f"psm_penalty: curve_points must be at least 3, got {curve_points}")
+        default_groups = ANATOMICAL_GROUPS if anatomical else RATIO_GROUPS if mode == "ratio" else DEFAULT_GROUPS
+        default_families = ANATOMICAL_FAMILIES if anatomical else DEFAULT_FAMILIES
         self.options: dict[str, Any] = {
+            "progress": progress, "motion": motion, "n_segments": int(n_segments), "cohort": cohort,
+            "tolerance_scale": float(tolerance_scale),
             "mode": mode, "domain": domain, "aggregation": aggregation, "weights": weights,
-            "groups": list(groups if groups is not None else RATIO_GROUPS if mode == "ratio" else DEFAULT_GROUPS),
+            "groups": list(groups if groups is not None else default_groups),
             "families": [
-                {"name": n, **o} for n, o in map(_family_spec, DEFAULT_FAMILIES if families is None else families)
+                {"name": n, **o} for n, o in map(_family_spec, default_families if families is None else families)
             ],
             "reference": reference, "shrinkage": float(shrinkage), "spread_factor": float(spread_factor),
             "range_tolerance": float(range_tolerance), "tolerances": {str(k): float(v) for k, v in tolerances.items()},
             "threshold_factor": float(threshold_factor), "flag_z": float(flag_z),
             "feedback_groups": list(
                 feedback_groups if feedback_groups is not None
-                else dict.fromkeys([*(groups if groups is not None else RATIO_GROUPS if mode == "ratio" else DEFAULT_GROUPS), "start"])
+                else dict.fromkeys([*(groups if groups is not None else default_groups), *(() if anatomical else ("start",))])
             ),
             "thresholds": dict(thresholds or {}), "curve_points": int(curve_points), "max_messages": int(max_messages),
         }
@@ -209,7 +283,14 @@ class PSMPenalty(psmkit.Evaluator):
         self._static: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
     # -- fitting ------------------------------------------------------------------------
+    @property
+    def anatomical(self) -> bool:
+        """Whether this evaluator grades along the anatomical progress."""
+        return self.options["progress"] == "anatomical"
+
     def supports_model(self, model: Any) -> str | None:
+        if self.anatomical:
+            return None  # it grades the demonstrations themselves: any model, or none
         if model is None or model.characteristic_space() is None or not getattr(model, "bases", None):
             return (
                 "psm_penalty grades with a trained model's characteristic space and bases (the psm): "
@@ -221,7 +302,36 @@ class PSMPenalty(psmkit.Evaluator):
         reason = self.supports_model(model)
         if reason is not None:
             raise ConfigError(reason)
-        return model.characteristic_space()
+        return None if self.anatomical else model.characteristic_space()
+
+    def _anatomical_space(self, demos: Sequence[psmkit.Demonstration], people: Sequence[Any]) -> AnatomicalSpace:
+        names = tuple(demos[0].joint_names)
+        if set(names) != set(ARM_JOINTS):
+            raise ConfigError(
+                f"psm_penalty: the anatomical progress reads the arm joints {list(ARM_JOINTS)}, these "
+                f"demonstrations have {list(names)}; grade them with progress: phase"
+            )
+        order = [names.index(j) for j in ARM_JOINTS]
+        if order != list(range(len(ARM_JOINTS))):
+            raise ConfigError(
+                f"psm_penalty: the anatomical progress reads the arm joints in the order {list(ARM_JOINTS)}, "
+                f"these demonstrations have {list(names)}"
+            )
+        return AnatomicalSpace.fit(demos, self.options["motion"], self.options["n_segments"], people)
+
+    def _people(self, demos: Sequence[psmkit.Demonstration]) -> list[Any]:
+        """The person of each demonstration (``metadata["subject"]``; one person if none is named)."""
+        return [d.metadata.get("subject", "therapist") for d in demos]
+
+    def _cohort(self, people: Sequence[Any]) -> bool:
+        cohort = self.options["cohort"]
+        return len(set(people)) >= 3 if cohort == "auto" else bool(cohort)
+
+    @staticmethod
+    def _person_mean(values: Sequence[np.ndarray], people: Sequence[Any]) -> np.ndarray:
+        """The mean over people of each person's mean (every person counts the same)."""
+        persons = list(dict.fromkeys(people))
+        return np.mean([np.mean([v for v, p in zip(values, people) if p == person], axis=0) for person in persons], axis=0)
 
     @property
     def families(self) -> list[psmkit.BasisObjective]:
@@ -238,10 +348,14 @@ class PSMPenalty(psmkit.Evaluator):
         demos = list(demos)
         if len(demos) < 2:
             raise ConfigError("psm_penalty needs at least 2 training demonstrations (for the therapist's spread)")
+        people = self._people(demos)
+        if self.anatomical:
+            psmkit.check_demonstration_set(demos)
+            space = self._anatomical_space(demos, people)
         self.model = model
         self.space = space
         self._families = None
-        self.joint_names = tuple(model.joint_names)
+        self.joint_names = tuple(demos[0].joint_names if model is None else model.joint_names)
         # Distributed characteristics (keys) and the bases on them.
         self.keys: list[tuple[int, str, int | None]] = []  # (source, characteristic, dim)
         entries: list[_Entry] = []
@@ -253,25 +367,27 @@ class PSMPenalty(psmkit.Evaluator):
                 self.keys.append(item)
             return self.keys.index(item)
 
-        for index, basis in enumerate(model.bases):
+        for index, basis in enumerate([] if self.anatomical else model.bases):
             if basis.characteristic not in known:
                 continue
             entries.append(_Entry(basis.name, basis.group, -1, key_of(-1, basis.characteristic, basis.dim),
                                   basis.segment, basis.dim, index))
         for source, family in enumerate(self.families):
             for basis in family.fit(space, demos):
-                key = key_of(source, family.name, basis.dim) if family.distributed else -1
+                key = key_of(source, basis.characteristic, basis.dim) if family.distributed else -1
                 entries.append(_Entry(basis.name, basis.group, source, key, basis.segment, basis.dim, -1))
+        # What each family resolved at fit (e.g. the main motion) rebuilds it when the grader is loaded.
+        self.options["families"] = [{"name": f.name, **f.options} for f in self.families]
         self.entries = entries
         self._index()
         ranges = np.array([self._own_range(d) for d in demos])
         self.training_range = (float(ranges[:, 0].min()), float(ranges[:, 1].max()))
-        self.therapist_range = (float(ranges[:, 0].mean()), float(ranges[:, 1].mean()))
+        self.therapist_range = (0.0, 1.0) if self.anatomical else (float(ranges[:, 0].mean()), float(ranges[:, 1].mean()))
         low, high = float(space.cut_points[0]), float(space.cut_points[-1])
         margin = 0.5 * (high - low)
         self.grid = np.linspace(low - margin, high + margin, _TABLE_POINTS)
         curves = [np.array([self._values(k, d, self.grid) for k in range(len(self.keys))]) for d in demos]
-        self.tables = np.mean(curves, axis=0).reshape(len(self.keys), self.grid.size)
+        self.tables = self._person_mean(curves, people).reshape(len(self.keys), self.grid.size)
         # reference: model -- the model's own desired values for its characteristics (constant in LOO).
         fixed = set()
         if self.options["reference"] == "model":
@@ -280,21 +396,27 @@ class PSMPenalty(psmkit.Evaluator):
                     self.tables[entry.key] = space.desired(model.bases[entry.model_index], self.grid)
                     fixed.add(entry.key)
         scalars = np.array([[self._scalar(e, d) for e in self._scalar_entries] for d in demos]).reshape(len(demos), -1)
-        self.scalar_means = scalars.mean(axis=0)
-        # The therapist's leave-one-out spread over this evaluator's domain.
+        self.scalar_means = self._person_mean(list(scalars), people).reshape(-1)
+        # The training set's leave-one-out spread over this evaluator's domain: each repetition
+        # against the mean of the others, or (a cohort) each person against the other people.
+        units = people if self._cohort(people) else list(range(len(demos)))
         loo = np.zeros((len(demos), len(entries)))
-        for d, demo in enumerate(demos):
-            others = [o for i, o in enumerate(demos) if i != d]
-            domain = self._domain(self._own_range(demo))
-            loo[d] = self._basis_values(
-                demo, domain,
-                desired=lambda key, x, others=others: (
-                    self._table(key, x) if key in fixed else np.mean([self._values(key, o, x) for o in others], axis=0)
-                ),
-                scalar_desired=np.delete(scalars, d, axis=0).mean(axis=0),
-            )
+        for unit in dict.fromkeys(units):
+            rest = [i for i, u in enumerate(units) if u != unit]
+            rest_people = [people[i] for i in rest]
+            others = [demos[i] for i in rest]
+            desired_scalars = self._person_mean([scalars[i] for i in rest], rest_people).reshape(-1)
+            for d in (i for i, u in enumerate(units) if u == unit):
+                loo[d] = self._basis_values(
+                    demos[d], self._domain(self._own_range(demos[d])),
+                    desired=lambda key, x, others=others, rest_people=rest_people: (
+                        self._table(key, x) if key in fixed
+                        else self._person_mean([self._values(key, o, x) for o in others], rest_people)
+                    ),
+                    scalar_desired=desired_scalars,
+                )
         spread = shrunk_spread(loo, [e.group for e in entries], self.options["shrinkage"])
-        self.spread = self._floored(spread, demos)
+        self.spread = self._tolerated(spread) if self.anatomical else self._floored(spread, demos)
         self.scale = self._weight_scale(model)
         if self.options["mode"] == "ratio":
             self._check_ratio_weights(model)
@@ -315,6 +437,23 @@ class PSMPenalty(psmkit.Evaluator):
         )
         self._fitted = True
         return self
+
+    def _tolerated(self, spread: np.ndarray) -> np.ndarray:
+        """``spread_factor * D_b + tau_b^2`` (anatomical): the training set's spread plus how much
+        correct executions of different people differ (each family's tolerance, or the override)."""
+        overrides = self.options["tolerances"]
+        scale = self.options["tolerance_scale"]
+        tau = np.zeros(len(self.entries))
+        for i, entry in enumerate(self.entries):
+            family = self.families[entry.source] if entry.source >= 0 else None
+            value = family.tolerance if family is not None else None
+            if entry.group in overrides:
+                value = overrides[entry.group]
+                value = math.radians(value) if family is not None and family.unit == "rad" else value
+            tau[i] = scale * (value or 0.0)
+        tolerated = self.options["spread_factor"] * spread + tau**2
+        tiny = 1e-12 * max(float(tolerated.max(initial=0.0)), 1e-300)
+        return np.maximum(tolerated, tiny)
 
     def _floored(self, spread: np.ndarray, demos: Sequence[psmkit.Demonstration]) -> np.ndarray:
         """Spreads no smaller than the tolerances: ``tol^2 * width`` per distributed basis (width of
@@ -352,6 +491,8 @@ class PSMPenalty(psmkit.Evaluator):
     def _weight_scale(self, model: Any) -> np.ndarray:
         """Per-basis factor turning ``J_b`` into ``z_b``, shape (K,)."""
         factor = self.options["spread_factor"]
+        if self.anatomical:
+            return 1.0 / self.spread  # the factor is inside the tolerated spread
         if self.options["weights"] == "consistency":
             return 1.0 / (factor * self.spread)
         learned = np.zeros(len(self.entries))
@@ -408,6 +549,8 @@ class PSMPenalty(psmkit.Evaluator):
     def _domain(self, own: tuple[float, float]) -> tuple[float, float]:
         if self.options["domain"] == "own":
             return own
+        if self.anatomical:  # the prescribed path: the reference's range, and the own beyond it
+            return 0.0, max(1.0, own[1])
         return min(own[0], self.training_range[0]), max(own[1], self.training_range[1])
 
     def _values(self, key: int, demo: psmkit.Demonstration, x: np.ndarray) -> np.ndarray:
@@ -479,16 +622,36 @@ class PSMPenalty(psmkit.Evaluator):
                 values[[i for i, _ in members]] = np.nan
                 continue
             pieces = [self._intervals(e.segment, domain, breaks) for _, e in members]
-            values[[i for i, _ in members]] = basis_integrals(
-                lambda x, key=key: self._values(key, demo, x) - desired(key, x), pieces
+            integrals = basis_integrals(
+                lambda x, key=key: self._deviation(key, demo, x, self._values(key, demo, x), desired(key, x)), pieces
             )
+            if self.anatomical:  # the mean over the segment: comparable with a tolerance in the deviation's unit
+                integrals = integrals / np.array([self._segment_width(e.segment) for _, e in members])
+            values[[i for i, _ in members]] = integrals
         scalar_desired = self.scalar_means if scalar_desired is None else scalar_desired
         for position, (index, entry) in enumerate(zip(self._scalar_positions, self._scalar_entries)):
             if entry.source in skip:
                 values[index] = np.nan
             else:
-                values[index] = (self._scalar(entry, demo) - scalar_desired[position]) ** 2
+                family = self.families[entry.source]
+                own = self._scalar(entry, demo)
+                values[index] = family.deviation(self._entry_basis(entry), self.space, demo, None, own, scalar_desired[position]) ** 2
         return values
+
+    def _segment_width(self, segment: int) -> float:
+        return float(self.space.cut_points[segment + 1] - self.space.cut_points[segment])
+
+    def _deviation(self, key: int, demo: psmkit.Demonstration, x: np.ndarray, values: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        """The deviation a key's bases square: the family's own, or a difference for the model's characteristics."""
+        source = self.keys[key][0]
+        if source < 0 or demo in self._static:
+            return values - desired
+        return self.families[source].deviation(self._family_basis(key), self.space, demo, x, values, desired)
+
+    def _entry_basis(self, entry: _Entry) -> psmkit.Basis:
+        family = self.families[entry.source]
+        characteristic = self.keys[entry.key][1] if entry.key >= 0 else family.name
+        return psmkit.Basis(entry.name, entry.group, characteristic, entry.segment, entry.dim, False)
 
     # -- aggregation --------------------------------------------------------------------
     def _aggregate(self, z: np.ndarray) -> tuple[float, dict[str, float]]:
@@ -538,15 +701,16 @@ class PSMPenalty(psmkit.Evaluator):
         not_moving = self._check_moves(demo)
         own = self._own_range(demo)
         domain = self._domain(own)
+        z = None
         if self.options["mode"] == "ratio" and not_moving is not None:
             total, breakdown = math.inf, {}  # no PSM optimum over an empty phase range
         elif self.options["mode"] == "ratio":
             total, breakdown, _, _ = self._ratio(demo)
         else:
-            values = self._basis_values(demo, domain, skip=skip)
-            total, breakdown = self._aggregate(self.scale * values)
+            z = self.scale * self._basis_values(demo, domain, skip=skip)
+            total, breakdown = self._aggregate(z)
         curves = self._curves(demo, domain, skip)
-        findings = self._findings(demo, breakdown, curves, skip)
+        findings = self._findings(demo, breakdown, curves, skip, z, domain)
         messages = feedback(findings, self.options["max_messages"])
         if not_moving is not None:
             messages.insert(0, "did not move along the prescribed movement (the phase never advanced)")
@@ -569,11 +733,13 @@ class PSMPenalty(psmkit.Evaluator):
         for key, members in self._by_key.items():
             if self.keys[key][0] in skip:
                 continue
-            residual = (self._values(key, demo, x) - self._table(key, x)) ** 2
+            residual = self._deviation(key, demo, x, self._values(key, demo, x), self._table(key, x)) ** 2
             for index, entry in members:
                 low, high = self.space.segment_domain(entry.segment, domain=domain)
-                inside = (x >= low) & (x <= high)
-                factor = self.scale[index]
+                # half-open, the last segment closed: a phase on a cut point belongs to one segment
+                last = entry.segment == self.space.n_segments - 1
+                inside = (x >= low) & ((x <= high) if last else (x < high))
+                factor = self.scale[index] / (self._segment_width(entry.segment) if self.anatomical else 1.0)
                 if ratio:
                     factor = float(self.model.weights[entry.model_index]) if entry.model_index >= 0 else 0.0
                 rate[index] = factor * np.where(inside, residual, 0.0)
@@ -594,7 +760,7 @@ class PSMPenalty(psmkit.Evaluator):
             if np.any(density[g])
         }
 
-    def _findings(self, demo, breakdown, curves, skip) -> list[Finding]:
+    def _findings(self, demo, breakdown, curves, skip, z=None, domain=None) -> list[Finding]:
         findings = []
         low, high = self.therapist_range
         for group, value in breakdown.items():
@@ -607,9 +773,32 @@ class PSMPenalty(psmkit.Evaluator):
                 continue
             curve = curves.get(group)
             interval = flagged_interval(curve.phase, curve.values, low, high) if curve is not None else None
+            text = self._family_text(demo, group, skip, z, domain) if z is not None else None
+            if text is not None:
+                findings.append(Finding(group, severity, interval, text=text))
+                continue
             joint, amount, unit = self._detail(demo, group, curve, skip)
             findings.append(Finding(group, severity, interval, joint, amount, unit))
         return findings
+
+    def _family_text(self, demo, group, skip, z, domain) -> str | None:
+        """The family's own sentence for a flagged group, at its worst basis; None if it has none."""
+        members = [(i, e) for i, e in enumerate(self.entries)
+                   if e.group == group and e.source >= 0 and e.source not in skip and np.isfinite(z[i])]
+        if not members:
+            return None
+        index, entry = max(members, key=lambda item: z[item[0]])
+        family = self.families[entry.source]
+        basis = self._entry_basis(entry)
+        if entry.key < 0:
+            own = self._scalar(entry, demo)
+            desired = float(self.scalar_means[self._scalar_entries.index(entry)])
+            return family.feedback_text(basis, own, desired, demo)
+        low, high = self.space.segment_domain(entry.segment, domain=domain)
+        x = np.linspace(low, high, 33)
+        own_values, desired_values = self._values(entry.key, demo, x), self._table(entry.key, x)
+        k = int(np.argmax(np.abs(self._deviation(entry.key, demo, x, own_values, desired_values))))
+        return family.feedback_text(basis, float(own_values[k]), float(desired_values[k]), demo)
 
     def _detail(self, demo, group, curve, skip) -> tuple[str | None, float | None, str]:
         """The dominant joint and the signed deviation behind a flagged group."""
@@ -678,12 +867,15 @@ class PSMPenalty(psmkit.Evaluator):
             ],
             "thresholds": self.thresholds,
         }
+        if self.anatomical:
+            meta["space"] = self.space.to_data()
         return arrays, meta
 
     @classmethod
     def from_data(cls, arrays: dict[str, np.ndarray], meta: dict[str, Any], model: Any = None) -> PSMPenalty:
-        evaluator = cls(**meta["options"])
-        space = evaluator._require_model(model)
+        # an evaluator saved before the anatomical progress graded along the PSM's phase
+        evaluator = cls(**{"progress": "phase", **meta["options"]})
+        space = AnatomicalSpace.from_data(meta["space"]) if evaluator.anatomical else evaluator._require_model(model)
         evaluator.model = model
         evaluator.space = space
         evaluator.joint_names = tuple(meta["joint_names"])
