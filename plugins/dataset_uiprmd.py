@@ -167,6 +167,7 @@ class UiprmdDataset(psmkit.DatasetSource):
     """
 
     name = "uiprmd"
+    exercise_option = "movement"
 
     def __init__(
         self,
@@ -323,6 +324,18 @@ class UiprmdDataset(psmkit.DatasetSource):
             reason = reason[len(name) + 2 :]
         self.dropped.append(psmkit.DroppedItem(name, reason))
 
+    def exercises(self) -> list[str]:
+        """The shoulder movements with files under the root (by file name)."""
+        root = Path(self.options["root"])
+        found = set()
+        for folder in (CORRECT_FOLDER, INCORRECT_FOLDER):
+            if (root / folder).is_dir():
+                for path in (root / folder).iterdir():
+                    match = _FILE_NAME.match(path.name)
+                    if match is not None and match.group(1) in MOVEMENTS:
+                        found.add(match.group(1))
+        return sorted(found)
+
     def load(self) -> list[psmkit.Demonstration]:
         """Read, preprocess and label the selected episodes.
 
@@ -368,6 +381,7 @@ class UiprmdDataset(psmkit.DatasetSource):
                     metadata: dict[str, Any] = {
                         "dataset": "uiprmd",
                         "movement": self.options["movement"],
+                        "exercise": self.options["movement"],
                         "subject": episode.subject,
                         "episode": episode.episode,
                         "correct": episode.correct,

@@ -599,6 +599,11 @@ class SyntheticDataset(psmkit.DatasetSource):
     """
 
     name = "synthetic"
+    exercise_option = "exercise"
+
+    def exercises(self) -> list[str]:
+        """The four exercises."""
+        return list(EXERCISES)
 
     def __init__(
         self,

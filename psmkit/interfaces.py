@@ -808,6 +808,14 @@ class DatasetSource(_Named, ABC):
     keys). After :meth:`load`, :attr:`dropped` lists everything not kept.
     """
 
+    #: The option that selects one exercise (e.g. ``exercise``, ``movement``); None: the source
+    #: yields every exercise at once, each demonstration naming its own in ``metadata["exercise"]``.
+    exercise_option: ClassVar[str | None] = None
+
+    def exercises(self) -> list[str]:
+        """The exercises this source can yield with :attr:`exercise_option` (empty: unknown or none)."""
+        return []
+
     def __init__(self, **options: Any) -> None:
         self.options = options
         self.dropped: list[DroppedItem] = []

@@ -29,10 +29,10 @@ import numpy as np
 from psmkit.demonstration import Demonstration
 from psmkit.errors import ConfigError
 from psmkit.interfaces import Evaluation
-from psmkit.registry import Registry
+from psmkit.registry import Registry, load_registry
 from psmkit.report import METRICS_FILE, REPORT_FILE, write_report
 from psmkit.results import evaluation_rows, write_evaluations
-from psmkit.runconfig import component, load_dataset_from_config, train_from_config
+from psmkit.runconfig import component, dataset_spec, load_dataset_from_config, train_from_config
 
 __all__ = ["run_experiment", "METRICS_FILE", "REPORT_FILE"]
 
@@ -43,20 +43,39 @@ ProgressCallback = Callable[[str, int, int], None]
 def _exercise_groups(
     config: Mapping[str, Any], registry: Registry | None
 ) -> list[tuple[str, Callable[[], list[Demonstration]]]]:
+    """``(exercise, load)`` for each exercise of the run.
+
+    ``experiment.exercises`` (null: every exercise the dataset offers). A dataset with an
+    :attr:`~psmkit.DatasetSource.exercise_option` is loaded once per exercise with it;
+    another is loaded once and split by ``metadata["exercise"]``.
+    """
     experiment = config.get("experiment") or {}
     exercises = experiment.get("exercises")
-    if exercises:
-        if isinstance(exercises, str):
-            exercises = [exercises]
+    if isinstance(exercises, str):
+        exercises = [exercises]
+    registry = registry or load_registry()
+    name, options = dataset_spec(config)
+    source = registry.create("dataset", name, **options)
+    option = source.exercise_option
+    if option is not None:
+        chosen = list(exercises) if exercises else (source.exercises() or [str(options.get(option))])
         return [
-            (str(exercise), lambda exercise=exercise: load_dataset_from_config(config, registry=registry, exercise=exercise))
-            for exercise in exercises
+            (str(exercise), lambda exercise=exercise: load_dataset_from_config(config, registry=registry, **{option: exercise}))
+            for exercise in chosen
         ]
     demos = load_dataset_from_config(config, registry=registry)
     groups: dict[str, list[Demonstration]] = {}
     for demo in demos:
         groups.setdefault(str(demo.metadata.get("exercise", "all")), []).append(demo)
-    return [(name, lambda members=members: members) for name, members in groups.items()]
+    if exercises:
+        unknown = [e for e in exercises if e not in groups]
+        if unknown:
+            raise ConfigError(
+                f"dataset {name!r} has no demonstrations of the exercise(s) {unknown} in metadata['exercise']; "
+                f"it has {sorted(groups)}"
+            )
+        groups = {e: groups[e] for e in exercises}
+    return [(exercise, lambda members=members: members) for exercise, members in groups.items()]
 
 
 def run_experiment(

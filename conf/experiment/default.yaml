@@ -6,11 +6,11 @@
 #    then again under the phase-velocity limit and the robot's limits;
 #  experiment 2 (evaluation): grade the correct and erroneous executions with
 #    the model's evaluator and the baseline evaluators (log penalties, AUROC).
-# `exercises: null` grades every exercise the dataset yields in one load
-# (grouped by the demonstrations' metadata "exercise").
 experiment:
   name: default
-  exercises: [shoulder_press, lateral_raise, forward_raise, scaption]
+  # null: every exercise the dataset offers (the built-in set's four, the UI-PRMD
+  # movements found, or the exercises the demonstrations name in metadata)
+  exercises: null
   # labels graded against each other: the first is "correct", the second "erroneous"
   negative_label: correct
   positive_label: erroneous
