@@ -23,14 +23,14 @@ with ``strict=True`` its error is raised instead.
 from __future__ import annotations
 
 import collections
-import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 import psmkit
-from psmkit.errors import ConfigError, DatasetError, DemonstrationError
+from psmkit.errors import ConfigError, DatasetError, DemonstrationError, LooksLikeDegreesError
+from psmkit.npz_reader import npz_names, read_npz
 from psmkit.preprocessing import (
     ColumnCountError,
     MissingColumnError,
@@ -51,6 +51,34 @@ TIME_COLUMN = "t"
 UNITS = ("rad", "deg")
 
 _SUFFIXES = (".csv", ".npz")
+
+#: Largest |q| [rad] of joints of the arm convention (psmkit.kinematics): flexion
+#: is an asin and the elbow an acos, so they are bounded by construction, and a
+#: human arm keeps abduction within half a turn. A file with ``units: rad`` whose
+#: joints of these names go beyond the bound (plus ARM_BOUND_MARGIN for other
+#: IKs and noise) holds degrees: this catches small motions recorded in degrees
+#: that stay below the 2*pi a Demonstration allows. Magnitudes, not ranges, so
+#: other conventions' signs (a hyperextended, negative elbow) pass.
+ARM_JOINT_BOUNDS: dict[str, float] = {
+    "shoulder_abduction": np.pi,
+    "shoulder_flexion": np.pi / 2,
+    "elbow_flexion": np.pi,
+}
+ARM_BOUND_MARGIN = 0.25
+
+
+def _check_arm_bounds(q: np.ndarray, joints: Sequence[str], source: str) -> None:
+    for column, joint in enumerate(joints):
+        bound = ARM_JOINT_BOUNDS.get(joint)
+        if bound is None or not q.size:
+            continue
+        largest = float(np.nanmax(np.abs(q[:, column])))
+        if largest > bound + ARM_BOUND_MARGIN:
+            raise LooksLikeDegreesError(
+                f"{source}: |{joint}| reaches {largest:.4g}, more than {bound:.4g} rad, its bound in "
+                "the arm convention; the values look like degrees. Declare units: deg, or convert "
+                "with numpy.deg2rad"
+            )
 
 
 def _time(
@@ -109,46 +137,43 @@ def _read_csv(path: Path, signals: Sequence[str], sample_rate: float | None):
     return t, q, tuple(joints), {name: columns[name] for name in signals}
 
 
-def _read_npz(path: Path, signals: Sequence[str], sample_rate: float | None):
-    if path.is_file() and not zipfile.is_zipfile(path):
-        raise UnreadableFileError(f"{path.name}: not a readable NPZ archive (not a zip file)")
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            arrays = {key: archive[key] for key in archive.files}
-    except ValueError as error:
-        raise UnreadableFileError(
-            f"{path.name}: holds Python objects, which are not loaded ({error}); store joint_names "
-            "as a string array, e.g. numpy.array(names, dtype=str)"
-        ) from None
-    except (OSError, EOFError, zipfile.BadZipFile) as error:
-        raise UnreadableFileError(f"{path.name}: not a readable NPZ archive ({error})") from None
-    missing = [key for key in ("q", "joint_names", *signals) if key not in arrays]
-    if missing:
-        raise MissingColumnError(
-            f"{path.name}: arrays {missing} are missing; it has {sorted(arrays)}"
-        )
-    try:
-        q = np.asarray(arrays["q"], dtype=float)
-    except (TypeError, ValueError):
+def _real_numbers(array: np.ndarray, what: str, source: str) -> np.ndarray:
+    # complex values would lose their imaginary part, booleans and text are not angles
+    if array.dtype.kind not in "iuf":
         raise NonNumericCellError(
-            f"{path.name}: q holds non-numeric values ({arrays['q'].dtype})"
-        ) from None
+            f"{source}: {what} has dtype {array.dtype}; expected real numbers (integers or floats)"
+        )
+    return np.asarray(array, dtype=float)
+
+
+def _read_npz(path: Path, signals: Sequence[str], sample_rate: float | None):
+    if not path.is_file():
+        raise UnreadableFileError(f"{path.name}: cannot be read (no such file)")
+    names = npz_names(path, UnreadableFileError)
+    missing = [key for key in ("q", "joint_names", *signals) if key not in names]
+    if missing:
+        raise MissingColumnError(f"{path.name}: arrays {missing} are missing; it has {sorted(names)}")
+    # only the arrays a demonstration needs are decompressed
+    arrays = read_npz(path, UnreadableFileError, names=("q", "joint_names", TIME_COLUMN, *signals))
+    q = _real_numbers(arrays["q"], "q", path.name)
     if q.ndim == 1:
         q = q[:, None]
-    joint_names = tuple(str(name) for name in np.atleast_1d(arrays["joint_names"]))
+    raw_names = arrays["joint_names"]
+    if raw_names.dtype.kind not in "US" or raw_names.ndim != 1:
+        raise ColumnCountError(
+            f"{path.name}: joint_names must be a 1-D string array, one name per column of q "
+            f"(numpy.array(names, dtype=str)); got dtype {raw_names.dtype} and shape {raw_names.shape}"
+        )
+    joint_names = tuple(str(name) for name in raw_names)
     if q.ndim != 2 or q.shape[1] != len(joint_names):
         raise ColumnCountError(
             f"{path.name}: q has shape {q.shape} but there are {len(joint_names)} joint names {joint_names}"
         )
-    t = _time(arrays.get(TIME_COLUMN), q.shape[0], sample_rate, path.name)
-    values = {}
-    for name in signals:
-        try:
-            values[name] = np.asarray(arrays[name], dtype=float)
-        except (TypeError, ValueError):
-            raise NonNumericCellError(
-                f"{path.name}: signal {name!r} holds non-numeric values"
-            ) from None
+    t = arrays.get(TIME_COLUMN)
+    if t is not None:
+        t = _real_numbers(t, TIME_COLUMN, path.name)
+    t = _time(t, q.shape[0], sample_rate, path.name)
+    values = {name: _real_numbers(arrays[name], f"signal {name!r}", path.name) for name in signals}
     return t, q, joint_names, values
 
 
@@ -196,7 +221,9 @@ def read_demonstration_file(
         t, q, joints, values = _read_npz(path, signals, sample_rate)
     else:
         raise UnreadableFileError(f"{path.name}: unknown file type {suffix!r}; use .csv or .npz")
-    if units == "deg":
+    if units == "rad":
+        _check_arm_bounds(q, joints, path.name)
+    else:
         q = np.deg2rad(q)
         values = {key: np.deg2rad(v) for key, v in values.items()}
     try:

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from psmkit.demonstration import Demonstration, Trajectory, check_demonstration_set
-from psmkit.errors import ConfigError, DatasetError
+from psmkit.errors import ConfigError, DatasetError, ModelFormatError, PsmkitError
 from psmkit.interfaces import (
     ConstraintSet,
     Evaluation,
@@ -190,39 +190,84 @@ class TrainedModel:
         return write_model_files(path, metadata, arrays)
 
 
+def _rebuilt(path: str | Path, role: str, plugin: str, rebuild: Any) -> Any:
+    """``rebuild()``, with anything but a psmkit error reported as a malformed model file.
+
+    A plugin's ``from_data`` reads values that a damaged file may hold in any
+    shape; whatever it trips over is the file's fault, not a bug to show as a traceback.
+    """
+    try:
+        return rebuild()
+    except ModelFormatError as error:
+        if str(path) in str(error):
+            raise
+        raise ModelFormatError(f"{path}: {error}") from error
+    except PsmkitError as error:
+        raise ModelFormatError(f"{path}: the saved {role} {plugin!r} is invalid: {error}") from error
+    except Exception as error:  # noqa: BLE001 - see the docstring
+        raise ModelFormatError(
+            f"{path}: the saved {role} {plugin!r} could not be rebuilt from model.json and "
+            f"arrays.npz ({type(error).__name__}: {error})"
+        ) from error
+
+
+def _saved_weights(path: str | Path, info: dict[str, Any], arrays: dict[str, np.ndarray]) -> LearnedWeights:
+    """The learned weights of a model file: finite, nonnegative, one per basis name."""
+    names = tuple(info["basis_names"])
+    values = arrays.get("weights/values")
+    if values is None:
+        raise ModelFormatError(f"{path}: model.json lists learned weights but arrays.npz has no 'weights/values'")
+    if values.dtype.kind not in "iuf" or values.shape != (len(names),):
+        raise ModelFormatError(
+            f"{path}: 'weights/values' has dtype {values.dtype} and shape {values.shape}; expected "
+            f"{len(names)} real numbers, one per basis name in model.json"
+        )
+    if np.any(values < 0):
+        raise ModelFormatError(
+            f"{path}: 'weights/values' holds negative weights ({float(values.min()):.4g}); learned "
+            "weights are nonnegative"
+        )
+    return LearnedWeights(
+        weights=values.astype(float),
+        basis_names=names,
+        learner=info["learner"],
+        record=info.get("record", []),
+        converged=bool(info.get("converged", True)),
+    )
+
+
 def load_model(path: str | Path, *, registry: Registry | None = None) -> TrainedModel:
     """Load a model saved by :meth:`TrainedModel.save`; executes no stored code.
 
     Raises
     ------
     ModelFormatError
-        For a malformed or newer-format file, or a plugin that is not installed.
+        For a malformed or newer-format file, a plugin that is not installed,
+        learned weights that are not finite, nonnegative and one per basis, or
+        a component whose plugin cannot rebuild it from the saved data.
     """
     registry = registry or load_registry()
     metadata, arrays = read_model_files(path)
     components = metadata.get("components", {})
     model_info = components.get("model")
     if model_info is None:
-        from psmkit.errors import ModelFormatError
-
         raise ModelFormatError(f"{path}: the file holds no trajectory model")
     model_cls = require_plugin(registry, "model", model_info["plugin"], path)
-    model = model_cls.from_data(component_arrays(arrays, "model"), model_info["meta"])
+    model = _rebuilt(
+        path, "model", model_info["plugin"],
+        lambda: model_cls.from_data(component_arrays(arrays, "model"), model_info.get("meta", {})),
+    )
     weights = None
     if metadata.get("weights"):
-        info = metadata["weights"]
-        weights = LearnedWeights(
-            weights=arrays["weights/values"],
-            basis_names=tuple(info["basis_names"]),
-            learner=info["learner"],
-            record=info.get("record", []),
-            converged=bool(info.get("converged", True)),
-        )
+        weights = _saved_weights(path, metadata["weights"], arrays)
     evaluator = None
     if "evaluator" in components:
         info = components["evaluator"]
         evaluator_cls = require_plugin(registry, "evaluator", info["plugin"], path)
-        evaluator = evaluator_cls.from_data(component_arrays(arrays, "evaluator"), info["meta"], model=model)
+        evaluator = _rebuilt(
+            path, "evaluator", info["plugin"],
+            lambda: evaluator_cls.from_data(component_arrays(arrays, "evaluator"), info.get("meta", {}), model=model),
+        )
     return TrainedModel(model, weights, evaluator, metadata.get("config", {}), registry)
 
 

@@ -20,8 +20,10 @@ import numpy as np
 from psmkit.errors import (
     DimensionMismatchError,
     LooksLikeDegreesError,
+    LooksLikeMillisecondsError,
     NonFiniteValuesError,
     NonIncreasingTimeError,
+    NonNumericValuesError,
     TooFewSamplesError,
 )
 from psmkit.smoothing import derivatives
@@ -37,12 +39,30 @@ MIN_SAMPLES = 10
 #: Largest |q| [rad] accepted before the values are taken for degrees.
 MAX_PLAUSIBLE_RADIANS = 2.0 * np.pi
 
+#: Longest plausible demonstration [s] and largest plausible median sampling
+#: step [s]: one movement lasts seconds and is sampled at tens of Hz or more, so
+#: time stamps beyond these are milliseconds or frame numbers.
+MAX_PLAUSIBLE_DURATION_S = 600.0
+MAX_PLAUSIBLE_STEP_S = 1.0
+
 #: Smoothing window [s] for velocities and accelerations.
 DEFAULT_SMOOTHING_WINDOW_S = 0.1
 
 
 def _as_series(values: Any, what: str, name: str) -> np.ndarray:
-    array = np.asarray(values, dtype=float)
+    try:
+        raw = np.asarray(values)
+    except (TypeError, ValueError) as error:  # ragged nested sequences
+        raise DimensionMismatchError(
+            f"demonstration {name!r}: {what} is not a rectangular array of numbers ({error})"
+        ) from None
+    # complex values would lose their imaginary part and booleans are flags, not positions
+    if raw.dtype.kind not in "iuf":
+        raise NonNumericValuesError(
+            f"demonstration {name!r}: {what} has dtype {raw.dtype}; expected real numbers "
+            "(integers or floats)"
+        )
+    array = np.array(raw, dtype=float)
     if not np.all(np.isfinite(array)):
         bad = int(np.count_nonzero(~np.isfinite(array)))
         raise NonFiniteValuesError(
@@ -80,8 +100,15 @@ class Demonstration:
 
     Raises
     ------
-    NonFiniteValuesError, NonIncreasingTimeError, TooFewSamplesError,
-    DimensionMismatchError, LooksLikeDegreesError
+    NonFiniteValuesError, NonNumericValuesError
+    NonIncreasingTimeError, TooFewSamplesError
+    DimensionMismatchError
+        Also for no joint columns, or ``joint_names`` given as one string.
+    LooksLikeDegreesError
+        |q| above 2*pi.
+    LooksLikeMillisecondsError
+        ``t`` spanning more than :data:`MAX_PLAUSIBLE_DURATION_S` or stepping more than
+        :data:`MAX_PLAUSIBLE_STEP_S` (median).
     """
 
     t: np.ndarray
@@ -106,6 +133,11 @@ class Demonstration:
                 f"demonstration {name!r}: q must have shape (T, n) with T = len(t) = {t.shape[0]}, "
                 f"got {q.shape}"
             )
+        if q.shape[1] == 0:
+            raise DimensionMismatchError(
+                f"demonstration {name!r}: q has no joint columns (shape {q.shape}); expected at "
+                "least one"
+            )
         if t.shape[0] < MIN_SAMPLES:
             raise TooFewSamplesError(
                 f"demonstration {name!r} has {t.shape[0]} samples; at least {MIN_SAMPLES} are needed "
@@ -117,6 +149,14 @@ class Demonstration:
             raise NonIncreasingTimeError(
                 f"demonstration {name!r}: time does not strictly increase at sample {first + 1} "
                 f"(t = {t[first]:.6g} s, then {t[first + 1]:.6g} s); sort the samples and drop duplicates"
+            )
+        if isinstance(self.joint_names, str | bytes) or not isinstance(
+            self.joint_names, Sequence | np.ndarray
+        ):
+            # a bare string would be read as one joint per character
+            raise DimensionMismatchError(
+                f"demonstration {name!r}: joint_names must be a sequence of names, one per column "
+                f"of q, got {self.joint_names!r}"
             )
         joint_names = tuple(str(j) for j in self.joint_names)
         if len(joint_names) != q.shape[1]:
@@ -130,6 +170,15 @@ class Demonstration:
             raise LooksLikeDegreesError(
                 f"demonstration {name!r}: |q| reaches {peak:.4g}, more than 2*pi rad; the values look "
                 "like degrees. Convert with numpy.deg2rad (loaders take units='deg')"
+            )
+        duration = float(t[-1] - t[0])
+        step = float(np.median(steps))
+        if duration > MAX_PLAUSIBLE_DURATION_S or step > MAX_PLAUSIBLE_STEP_S:
+            raise LooksLikeMillisecondsError(
+                f"demonstration {name!r}: t spans {duration:.6g} s in steps of {step:.4g} s "
+                f"(expected at most {MAX_PLAUSIBLE_DURATION_S:g} s in steps of at most "
+                f"{MAX_PLAUSIBLE_STEP_S:g} s); the time stamps look like milliseconds or frame "
+                "numbers. Convert them to seconds"
             )
         signals: dict[str, np.ndarray] = {}
         for key, values in dict(self.signals).items():

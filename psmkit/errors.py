@@ -11,10 +11,12 @@ __all__ = [
     "PsmkitError",
     "DemonstrationError",
     "NonFiniteValuesError",
+    "NonNumericValuesError",
     "NonIncreasingTimeError",
     "TooFewSamplesError",
     "DimensionMismatchError",
     "LooksLikeDegreesError",
+    "LooksLikeMillisecondsError",
     "PhaseMonotonicityError",
     "DatasetError",
     "PluginError",
@@ -25,6 +27,8 @@ __all__ = [
     "SolverError",
     "InfeasibleError",
     "ConfigError",
+    "UnsafeConfigError",
+    "PoseError",
     "PluginLoadWarning",
     "RecordingFormatError",
     "UnreadableFileError",
@@ -50,6 +54,10 @@ class NonFiniteValuesError(DemonstrationError):
     """A demonstration holds NaN or infinite values."""
 
 
+class NonNumericValuesError(DemonstrationError):
+    """A demonstration's array holds values that are not real numbers (complex, boolean, text)."""
+
+
 class NonIncreasingTimeError(DemonstrationError):
     """A demonstration's time stamps do not strictly increase."""
 
@@ -64,6 +72,10 @@ class DimensionMismatchError(DemonstrationError):
 
 class LooksLikeDegreesError(DemonstrationError):
     """Joint positions exceed what radians can plausibly hold."""
+
+
+class LooksLikeMillisecondsError(DemonstrationError):
+    """Time stamps span or step more than seconds can plausibly hold (milliseconds, frame numbers)."""
 
 
 class PhaseMonotonicityError(DemonstrationError):
@@ -107,6 +119,14 @@ class InfeasibleError(SolverError):
 
 class ConfigError(PsmkitError, ValueError):
     """An option or config value is invalid."""
+
+
+class UnsafeConfigError(ConfigError):
+    """A config would make psmkit or Hydra run a callable (``_target_``, logging factories, ...)."""
+
+
+class PoseError(PsmkitError, ValueError):
+    """A start or goal pose is not a finite joint vector of the model's size within the joint bound."""
 
 
 class PluginLoadWarning(UserWarning):

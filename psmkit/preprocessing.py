@@ -223,7 +223,8 @@ def labelled_files(
     -------
     files : list of LabelledFile, sorted by name
     dropped : list of DroppedItem
-        Files the manifest does not list, and manifest rows whose file is missing.
+        Files of other types (named with their suffix), files the manifest
+        does not list, and manifest rows whose file is missing.
 
     Raises
     ------
@@ -235,18 +236,29 @@ def labelled_files(
     if not root.is_dir():
         raise DatasetError(f"dataset folder {str(root)!r} does not exist or is not a directory")
     suffixes = tuple(s.lower() for s in suffixes)
-    found = sorted(
+    candidates = sorted(
         p
         for p in root.rglob("*")
         if p.is_file()
-        and p.suffix.lower() in suffixes
-        and p.name != manifest
+        and p.relative_to(root).as_posix() != manifest
         and not any(part.startswith(".") for part in p.relative_to(root).parts)
     )
+    found = [p for p in candidates if p.suffix.lower() in suffixes]
     dropped: list[DroppedItem] = []
 
     def name_of(path: Path) -> str:
         return path.relative_to(root).with_suffix("").as_posix()
+
+    # nothing is ignored silently: an archive or a file of another type may hold recordings
+    for path in candidates:
+        if path.suffix.lower() not in suffixes:
+            dropped.append(
+                DroppedItem(
+                    path.relative_to(root).as_posix(),
+                    f"file type {path.suffix or '(none)'!r} is not read; this dataset reads "
+                    f"{', '.join(suffixes)} files",
+                )
+            )
 
     manifest_path = root / manifest
     if not manifest_path.is_file():

@@ -160,7 +160,7 @@ def test_unreadable_files(tmp_path):
         read_demonstration_file(garbage)
     pickled = tmp_path / "objects.npz"
     np.savez(pickled, q=np.zeros((20, 1)), joint_names=np.array([{"a": 1}], dtype=object))
-    with pytest.raises(UnreadableFileError, match=r"objects\.npz: holds Python objects"):
+    with pytest.raises(UnreadableFileError, match=r"objects\.npz: member .joint_names\.npy. holds Python objects"):
         read_demonstration_file(pickled)
     binary = tmp_path / "binary.csv"
     binary.write_bytes(b"\xff\xfe\x00garbage")

@@ -166,7 +166,7 @@ def test_a_missing_evaluator_plugin_is_named(tmp_path, trained):
         (lambda p: (p / "model.json").write_text("{not json"), r"model.json is not valid JSON"),
         (lambda p: (p / "model.json").write_text('{"format": "other"}'), r"is not a psmkit model file \(format 'other'\)"),
         (lambda p: (p / "model.json").write_text('{"format": "psmkit-model", "format_version": "1"}'), "format version '1'"),
-        (lambda p: (p / "arrays.npz").write_bytes(b"garbage"), r"arrays.npz could not be read as plain arrays"),
+        (lambda p: (p / "arrays.npz").write_bytes(b"garbage"), r"arrays.npz: not a readable NPZ archive"),
     ],
 )
 def test_malformed_files(tmp_path, registry, trained, damage, match):
@@ -196,7 +196,7 @@ def test_loading_never_unpickles(tmp_path, registry, trained):
     path = trained.save(tmp_path / "m")
     np.savez(path / "arrays.npz", **{"model/mean_pose": np.array([Payload()], dtype=object)})  # a pickled array
     assert pickle.dumps(Payload())  # the payload really is picklable
-    with pytest.raises(psmkit.ModelFormatError, match=r"could not be read as plain arrays: Object arrays cannot be loaded"):
+    with pytest.raises(psmkit.ModelFormatError, match=r"arrays\.npz: member 'model/mean_pose\.npy' holds Python objects"):
         read_model_files(path)
     assert executed == []
 

@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from psmkit.errors import ConfigError, DatasetError
+from psmkit.interfaces import DroppedItem
 from psmkit.kinematics import markers_from_angles
 from psmkit.preprocessing import (
     ColumnCountError,
@@ -79,7 +80,10 @@ def test_labelled_files_from_folders_and_manifest(tmp_path):
         ("loose", "unlabelled"),
         ("therapist/a", "therapist"),
     ]
-    assert dropped == []
+    # another file type is not read, and says so (issue 16: nothing is ignored silently)
+    assert dropped == [
+        DroppedItem("erroneous/notes.txt", "file type '.txt' is not read; this dataset reads .csv, .npz files")
+    ]
     (tmp_path / "manifest.csv").write_text(
         "file,label\ntherapist/a.csv,erroneous\nmissing.csv,correct\n"
     )
@@ -89,6 +93,7 @@ def test_labelled_files_from_folders_and_manifest(tmp_path):
         "correct/b": "not listed in manifest.csv",
         "loose": "not listed in manifest.csv",
         "missing.csv": "listed in manifest.csv but not found (or not a .csv/.npz file)",
+        "erroneous/notes.txt": "file type '.txt' is not read; this dataset reads .csv, .npz files",
     }
 
 
