@@ -14,6 +14,7 @@ angles and cropped to the concentric phase, as for ``uiprmd``
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -32,16 +33,49 @@ from psmkit.preprocessing import (
     labelled_files,
     process_arm_episode,
 )
+from psmkit.sandbox import ChildFailure, run_in_child
+from psmkit_plugins.c3d_format import read_c3d_header
 
 __all__ = ["read_c3d_markers", "C3dDataset"]
 
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 
+#: Limits of the child process that runs ezc3d on one file: a base plus an
+#: allowance per byte of the file (a valid file takes milliseconds and a few
+#: times its size in memory; a malformed one may loop or allocate gigabytes).
+READ_TIMEOUT_S = 20.0
+READ_TIMEOUT_S_PER_MB = 2.0
+READ_MEMORY_BYTES = 2**30
+READ_MEMORY_PER_FILE_BYTE = 64
+
+
+def _ezc3d_points(path: str) -> tuple[dict[str, Any], bytes]:
+    """In the child process: ezc3d's points, labels, units and rate of one file."""
+    import ezc3d
+
+    recording = ezc3d.c3d(path)
+    point = recording["parameters"]["POINT"]
+    points = np.ascontiguousarray(recording["data"]["points"], dtype="<f8")
+    document = {
+        "labels": [str(label) for label in point["LABELS"]["value"]],
+        "units": [str(unit) for unit in point.get("UNITS", {}).get("value", [])],
+        "rate_hz": float(recording["header"]["points"]["frame_rate"]),
+        "shape": list(points.shape),
+    }
+    return document, points.tobytes()
+
+
 def read_c3d_markers(
     path: str | Path, marker_names: Mapping[str, str] | None = None
 ) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, Any]]:
     """Marker trajectories of the IK's roles from one C3D file.
+
+    The header is checked against the file's size first
+    (:func:`~psmkit_plugins.c3d_format.read_c3d_header`), then ezc3d reads
+    the file in a child process limited in time and memory
+    (:func:`psmkit.sandbox.run_in_child`), so a malformed file cannot hang,
+    exhaust the memory of or crash the process that loads it.
 
     Parameters
     ----------
@@ -63,34 +97,54 @@ def read_c3d_markers(
     Raises
     ------
     UnreadableFileError
-        If ezc3d cannot read the file or it holds no points.
+        If the header is malformed or the file shorter than it declares
+        (truncated), if ezc3d fails, runs out of time or memory or crashes
+        on it, returns fewer frames than declared, or finds no points.
     """
-    import ezc3d
-
     path = Path(path)
     names = dict(PLUG_IN_GAIT_NAMES if marker_names is None else marker_names)
+    header = read_c3d_header(path)
+    size_mb = path.stat().st_size / 2**20
     try:
-        recording = ezc3d.c3d(str(path))
-    except (OSError, RuntimeError, ValueError) as error:
-        raise UnreadableFileError(f"{path.name}: not a readable C3D file ({error})") from None
-    point = recording["parameters"]["POINT"]
-    labels = [str(label).strip() for label in point["LABELS"]["value"]]
-    points = np.asarray(recording["data"]["points"], dtype=float)
-    if points.ndim != 3 or points.shape[1] == 0 or points.shape[2] == 0:
+        document, payload = run_in_child(
+            _ezc3d_points,
+            (str(path),),
+            timeout_s=READ_TIMEOUT_S + READ_TIMEOUT_S_PER_MB * size_mb,
+            memory_bytes=READ_MEMORY_BYTES + READ_MEMORY_PER_FILE_BYTE * path.stat().st_size,
+        )
+    except ChildFailure as failure:
+        raise UnreadableFileError(
+            f"{path.name}: not a readable C3D file: ezc3d {failure}; the file is malformed"
+        ) from None
+    shape = tuple(int(n) for n in document["shape"])
+    if len(shape) != 3 or 8 * math.prod(shape) != len(payload):
+        raise UnreadableFileError(f"{path.name}: the C3D reader returned points of shape {shape}")
+    points = np.frombuffer(payload, dtype="<f8").reshape(shape)
+    labels = [label.strip() for label in document["labels"]]
+    if shape[1] == 0 or shape[2] == 0 or shape[0] < 3:
         raise UnreadableFileError(f"{path.name}: the C3D file holds no marker points")
-    rate = float(recording["header"]["points"]["frame_rate"])
+    if shape[2] < header.frames:
+        # ezc3d returns the frames it found without an error: a cut file would pass as shorter
+        raise UnreadableFileError(
+            f"{path.name}: not a readable C3D file: truncated: ezc3d read {shape[2]} of the {header.frames} frames the header declares"
+        )
+    rate = float(document["rate_hz"])
     if not rate > 0:
         raise UnreadableFileError(
             f"{path.name}: the C3D point rate is {rate}, not a positive number"
         )
-    units = point.get("UNITS", {}).get("value", [])
+    if len(labels) < shape[1]:
+        raise UnreadableFileError(
+            f"{path.name}: {shape[1]} points but only {len(labels)} labels in POINT:LABELS"
+        )
+    units = document["units"]
     bare = [label.split(":")[-1] for label in labels]
     markers: dict[str, np.ndarray] = {}
     for role, label in names.items():
         key = label.split(":")[-1]
         if key in bare:
             markers[role] = points[:3, bare.index(key), :].T.copy()
-    t = np.arange(points.shape[2]) / rate
+    t = np.arange(shape[2]) / rate
     info = {"rate_hz": rate, "units": str(units[0]) if len(units) else "", "labels": labels}
     return t, markers, info
 

@@ -65,7 +65,11 @@ def _array_name(member: str) -> str:
 
 
 def _read_member(
-    archive: zipfile.ZipFile, info: zipfile.ZipInfo, max_bytes: int, error: type[PsmkitError], label: str
+    archive: zipfile.ZipFile,
+    info: zipfile.ZipInfo,
+    max_bytes: int,
+    error: type[PsmkitError],
+    label: str,
 ) -> np.ndarray:
     where = f"{label}: member {info.filename!r}"
     if info.file_size > max_bytes:
