@@ -173,7 +173,10 @@ class DTWEvaluator(psmkit.Evaluator):
         phase = np.linspace(0.0, 1.0, len(series))
         time = demo.t[0] + phase * demo.duration
         reference = self.references_[nearest]
-        path = dtw_ndim.warping_path(series, reference, use_c=True, **options)
+        if series.shape[1] == 1:  # dtaidistance's n-dim path hands one column to its 1-D code as 2-D
+            path = dtw.warping_path(series[:, 0].copy(), reference[:, 0].copy(), use_c=True, **options)
+        else:
+            path = dtw_ndim.warping_path(series, reference, use_c=True, **options)
         curves = {
             "total": psmkit.PenaltyCurve(phase, time, _path_contributions(series, reference, path))
         }

@@ -24,8 +24,13 @@ from typing import Any
 
 import numpy as np
 
-from psmkit.demonstration import Demonstration, Trajectory, check_demonstration_set
-from psmkit.errors import ConfigError, DatasetError, ModelFormatError, PsmkitError
+from psmkit.demonstration import (
+    MAX_PLAUSIBLE_RADIANS,
+    Demonstration,
+    Trajectory,
+    check_demonstration_set,
+)
+from psmkit.errors import ConfigError, DatasetError, ModelFormatError, PoseError, PsmkitError
 from psmkit.interfaces import (
     ConstraintSet,
     Evaluation,
@@ -34,6 +39,7 @@ from psmkit.interfaces import (
     TrajectoryModel,
 )
 from psmkit.model_io import component_arrays, read_model_files, require_plugin, write_model_files
+from psmkit.options import create_component
 from psmkit.registry import Registry, load_registry
 
 __all__ = [
@@ -91,7 +97,7 @@ def _build(registry: Registry, kind: str, spec: Component) -> tuple[Any, dict[st
     ):
         return spec, {"name": spec.name}
     name, options = _split(spec, kind)
-    return registry.create(kind, name, **options), {"name": name, **options}
+    return create_component(registry, kind, name, options), {"name": name, **options}
 
 
 def training_set(demos: Sequence[Demonstration]) -> list[Demonstration]:
@@ -124,7 +130,7 @@ def load_dataset(name: str = "synthetic", *, registry: Registry | None = None, *
         The dataset's options, as in its config file.
     """
     registry = registry or load_registry()
-    source = registry.create("dataset", name, **options)
+    source = create_component(registry, "dataset", name, options)
     demos = source.load()
     for item in source.dropped:
         log.warning("dataset %s dropped %s: %s", name, item.name, item.reason)
@@ -361,6 +367,35 @@ def evaluate(
     return evaluator_obj.score_many(list(demos))
 
 
+#: Largest |q| [rad] of a start or goal pose: the bound a Demonstration puts on
+#: joint positions. A pose beyond it is in degrees or a mistake; the models
+#: would return a solver status (psm) or a trajectory that far away (dmp, gmm).
+MAX_POSE_RADIANS = MAX_PLAUSIBLE_RADIANS
+
+
+def _pose(value: Any, what: str, joints: tuple[str, ...], bound: float | None = MAX_POSE_RADIANS) -> np.ndarray:
+    """``value`` as a finite float vector of one entry per joint, within ``bound`` [rad]."""
+    try:
+        pose = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise PoseError(f"{what} must be a vector of joint values [rad], got {value!r:.80}") from None
+    if pose.ndim != 1 or (joints and pose.shape[0] != len(joints)):
+        raise PoseError(
+            f"{what} has shape {pose.shape}; the model has {len(joints)} joints {joints}, so expected "
+            f"shape ({len(joints)},)"
+        )
+    if not np.all(np.isfinite(pose)):
+        raise PoseError(f"{what} holds NaN or infinite values: {pose.tolist()}")
+    if bound is not None and np.any(np.abs(pose) > bound):
+        worst = int(np.argmax(np.abs(pose)))
+        name = joints[worst] if joints else f"joint {worst}"
+        raise PoseError(
+            f"{what}: {name} = {pose[worst]:.6g} rad, beyond the bound |q| <= {bound:.4g} rad (2*pi) "
+            "of a joint position; give poses in radians"
+        )
+    return pose
+
+
 def reproduce(
     trained: TrainedModel | TrajectoryModel,
     start: np.ndarray,
@@ -375,15 +410,29 @@ def reproduce(
 
     ``constraints`` are constraint-set names, mappings or instances, e.g.
     ``[{"name": "phase_velocity_limit", "v_max": 1.414}]``.
+
+    Raises
+    ------
+    PoseError
+        If ``start`` or ``goal`` is not a finite vector of one value per joint
+        within |q| <= :data:`MAX_POSE_RADIANS` (2*pi), or a velocity is not
+        finite and of that shape.
+    ConfigError
+        For a constraint option the constraint set does not take, or of the wrong type.
     """
     model = trained.model if isinstance(trained, TrainedModel) else trained
+    joints = tuple(getattr(model, "joint_names", ()) or ())
+    start = _pose(start, "start", joints)
+    goal = None if goal is None else _pose(goal, "goal", joints)
+    start_velocity = None if start_velocity is None else _pose(start_velocity, "start_velocity", joints, bound=None)
+    goal_velocity = None if goal_velocity is None else _pose(goal_velocity, "goal_velocity", joints, bound=None)
     sets = []
     if constraints:
         registry = registry or getattr(trained, "registry", None) or load_registry()
         sets = [_build(registry, "constraint", spec)[0] for spec in constraints]
     return model.reproduce(
-        np.asarray(start, dtype=float),
-        None if goal is None else np.asarray(goal, dtype=float),
+        start,
+        goal,
         start_velocity=start_velocity,
         goal_velocity=goal_velocity,
         constraints=sets,

@@ -61,6 +61,42 @@ def _shown(path: Path) -> str:
         return str(path)
 
 
+def _load_registry() -> Registry:
+    """The plugin registry, also when a plugin stops the interpreter while it is imported.
+
+    The registry records plugins that raise an ``Exception`` on import; one
+    that raises ``SystemExit`` (or another ``BaseException``) would end every
+    command with no output. Such plugins are found by importing each entry
+    point, blocked, and recorded as failures like any other broken plugin.
+    """
+    import importlib.metadata as metadata
+
+    from psmkit import hookspecs
+    from psmkit.registry import BUILTIN_PLUGINS, load_registry
+
+    try:
+        return load_registry()
+    except KeyboardInterrupt:
+        raise
+    except BaseException:  # noqa: BLE001 - SystemExit, GeneratorExit from a plugin's import
+        stopping: dict[str, BaseException] = {}
+        for entry_point in metadata.entry_points(group=hookspecs.PROJECT):
+            if entry_point.value in BUILTIN_PLUGINS:
+                continue
+            try:
+                entry_point.load()
+            except KeyboardInterrupt:
+                raise
+            except Exception:  # noqa: BLE001 - the registry records these itself
+                pass
+            except BaseException as error:  # noqa: BLE001
+                stopping[entry_point.name] = error
+        registry = load_registry(block=stopping)
+        for name, error in stopping.items():
+            registry.record_failure(name, error)
+        return registry
+
+
 # ------------------------------------------------------------------ Hydra commands
 
 
@@ -273,8 +309,6 @@ def _hydra_app(command: str) -> Callable[[], Any]:
     from hydra.types import RunMode
     from omegaconf import DictConfig, OmegaConf
 
-    from psmkit.registry import load_registry
-
     work = HYDRA_COMMANDS[command]
 
     def task(cfg: DictConfig) -> None:
@@ -282,7 +316,7 @@ def _hydra_app(command: str) -> Callable[[], Any]:
         config = OmegaConf.to_container(cfg, resolve=True)
         assert isinstance(config, dict)
         try:
-            registry = load_registry()
+            registry = _load_registry()
             work(config, Path(runtime.runtime.output_dir), list(runtime.overrides.task), registry)
         except PsmkitError as error:
             if runtime.mode == RunMode.MULTIRUN:
@@ -293,19 +327,59 @@ def _hydra_app(command: str) -> Callable[[], Any]:
     return hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name=CONFIG_NAME)(task)
 
 
+# Hydra's options that take a value (the next token, unless given as --option=value).
+_HYDRA_VALUE_OPTIONS = {
+    "--cfg", "-c", "--package", "-p", "--config-path", "-cp", "--config-name", "-cn",
+    "--config-dir", "-cd", "--experimental-rerun",
+}
+_HYDRA_INFO_CHOICES = {"all", "config", "defaults", "defaults-tree", "plugins", "searchpath"}
+
+
+def _split_hydra_arguments(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """Hydra's options (with their values) apart from the overrides, each in order.
+
+    Hydra's parser takes overrides as one run of positionals, so
+    ``a=b --cfg job`` followed by more overrides is "unrecognized arguments";
+    psmkit hands Hydra the options first and every override after them.
+    """
+    options: list[str] = []
+    overrides: list[str] = []
+    tokens = list(argv)
+    index = 0
+    while index < len(tokens):
+        token = tokens[index]
+        if token.startswith("-"):  # an override starts with a key, a '+' or a '~'
+            options.append(token)
+            takes_value = token in _HYDRA_VALUE_OPTIONS
+            optional = token in ("--info", "-i") and index + 1 < len(tokens) and tokens[index + 1] in _HYDRA_INFO_CHOICES
+            if (takes_value or optional) and index + 1 < len(tokens):
+                options.append(tokens[index + 1])
+                index += 1
+        else:
+            overrides.append(token)
+        index += 1
+    return options, overrides
+
+
 def _run_hydra(command: str, argv: list[str]) -> int:
     try:
         app = _hydra_app(command)
     except ImportError as error:
         print(f"psmkit {command} needs Hydra ({error}); install it: pip install hydra-core", file=sys.stderr)
         return 2
-    arguments = list(argv)
-    if not any(a.startswith("hydra.job.name=") for a in arguments):
-        arguments.append(f"hydra.job.name={command}")
+    options, overrides = _split_hydra_arguments(argv)
+    if not any(a.startswith("hydra.job.name=") for a in overrides):
+        overrides.append(f"hydra.job.name={command}")
     saved_argv = sys.argv
-    sys.argv = [f"psmkit {command}", *arguments]
+    sys.argv = [f"psmkit {command}", *options, *overrides]
     try:
-        app()
+        from psmkit.hydra_guard import guarded
+
+        with guarded():  # no config composed here can make Hydra run a callable
+            app()
+    except PsmkitError as error:  # the guard cannot hold on this Hydra
+        print(f"psmkit {command}: {type(error).__name__}: {error}", file=sys.stderr)
+        return 2
     except SystemExit as stop:
         code = stop.code
         return code if isinstance(code, int) else (0 if code is None else 1)
@@ -326,11 +400,11 @@ def _plugins(argv: list[str]) -> int:
     parser.add_argument("--json", action="store_true", help="print JSON instead of tables")
     parser.add_argument("-v", "--verbose", action="store_true", help="also show each plugin's class")
     options = parser.parse_args(argv)
-    from psmkit.registry import KINDS, load_registry
+    from psmkit.registry import KINDS
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PluginLoadWarning)  # failures are listed below instead
-        registry = load_registry()
+        registry = _load_registry()
     registrations = registry.registrations()
     if options.json:
         document = {

@@ -75,6 +75,7 @@ __all__ = [
     "LabelledFile",
     "labelled_files",
     "occluded",
+    "spikes",
     "gap_runs",
     "fill_by_interpolation",
     "rigid_template",
@@ -486,6 +487,59 @@ def fill_by_interpolation(
     return points, int(missing.sum())
 
 
+#: A marker frame is a spike when it lies farther from the 5-frame running median
+#: of its visible neighbours than SPIKE_FACTOR times the marker's median such
+#: distance and more than SPIKE_FLOOR times the body's size (the spread of the
+#: markers): a monotone motion equals its running median, so only glitches stand out.
+SPIKE_FACTOR = 20.0
+SPIKE_FLOOR = 0.01
+
+
+def spikes(points: np.ndarray, missing: np.ndarray, floor: float) -> np.ndarray:
+    """Frames where a marker jumps away from its neighbours for one or two frames.
+
+    Parameters
+    ----------
+    points : array, shape (T, 3)
+    missing : array of bool, shape (T,)
+        Occluded frames; they are skipped, so a gap's edges are not taken for spikes.
+    floor : float
+        Smallest deviation [position units] that counts (see :data:`SPIKE_FLOOR`).
+
+    Returns
+    -------
+    array of bool, shape (T,)
+    """
+    from scipy.ndimage import maximum_filter1d, median_filter
+
+    points = np.asarray(points, dtype=float)
+    found = np.zeros(points.shape[0], dtype=bool)
+    hidden = np.asarray(missing, dtype=bool).copy()
+    threshold = None
+    # A spike also shifts its neighbours' running median, so only the largest deviation
+    # of a neighbourhood is taken per pass; a two-frame glitch takes two passes.
+    for _ in range(3):
+        # each visible run on its own: a marker moves during a gap, so a gap's ends differ
+        runs = [(a, b) for a, b in gap_runs(~hidden) if b - a >= 5]
+        if not runs:
+            break
+        deviation = np.zeros(points.shape[0])
+        for a, b in runs:
+            window = points[a:b]
+            deviation[a:b] = np.linalg.norm(window - median_filter(window, size=(5, 1), mode="nearest"), axis=1)
+        if threshold is None:
+            visible = np.concatenate([deviation[a:b] for a, b in runs])
+            threshold = max(SPIKE_FACTOR * float(np.median(visible)), floor)
+            if not threshold > 0:  # noise-free data and no body size: nothing to tell a spike by
+                break
+        peaks = (deviation > threshold) & (deviation == maximum_filter1d(deviation, size=5, mode="nearest"))
+        if not peaks.any():
+            break
+        found |= peaks
+        hidden |= peaks
+    return found
+
+
 def _kabsch(
     source: np.ndarray, target: np.ndarray, weights: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -831,6 +885,15 @@ def concentric_phase(
             f"{name}: the concentric phase from onset (sample {onset}) to peak (sample {top}) has "
             f"{stop - onset} samples, fewer than min_crop_samples = {min_samples}"
         )
+    if peak == n_frames - 1 and not arrivals.size:
+        # the top is the last sample and the rise never settled: the file stops mid-rise
+        share = float(speed[-1]) / max(float(speed[fastest]), 1e-12)
+        raise CropError(
+            f"{name}: the recording ends while still rising: the main motion is highest on its last "
+            f"sample ({np.rad2deg(signal[-1]):.1f} deg, {np.rad2deg(amplitude):.1f} deg above onset) "
+            f"and still moving at {100 * share:.0f}% of its peak speed, more than onset_fraction = "
+            f"{onset_fraction:g}; the recording was cut off before the top"
+        )
     return Crop(
         start=onset,
         stop=stop,
@@ -934,7 +997,32 @@ def process_arm_episode(
 
     max_gap = max(1, int(round(settings.max_gap_s * rate)))
     trunk = np.stack([np.asarray(markers[role], dtype=float) for role in TRUNK_MARKERS], axis=1)
+    arm_points = {role: np.asarray(markers[role], dtype=float) for role in arm_roles}
+    # One-frame marker glitches would pass for a peak of the motion and end the crop
+    # early; they are treated as occlusions and filled like them.
+    centres = [
+        np.median(points[~occluded(points)], axis=0)
+        for points in (*np.moveaxis(trunk, 1, 0), *arm_points.values())
+        if (~occluded(points)).any()
+    ]
+    size = float(np.ptp(np.array(centres), axis=0).max()) if len(centres) > 1 else 0.0
+    floor = SPIKE_FLOOR * size
+    spiked: dict[str, list[int]] = {}
     trunk_missing = occluded(trunk)
+    for index, role in enumerate(TRUNK_MARKERS):
+        glitches = spikes(trunk[:, index], trunk_missing[:, index], floor)
+        trunk_missing[:, index] |= glitches
+        if glitches.any():
+            spiked[role] = np.flatnonzero(glitches).tolist()
+    arm_missing = {}
+    for role, points in arm_points.items():
+        hidden = occluded(points)
+        glitches = spikes(points, hidden, floor)
+        arm_missing[role] = hidden | glitches
+        if glitches.any():
+            spiked[role] = np.flatnonzero(glitches).tolist()
+    if spiked:
+        steps.append({"step": "despike", "frames": spiked, "factor": SPIKE_FACTOR, "floor": floor})
     try:
         trunk, trunk_info = fill_rigid_body(
             trunk, trunk_missing, TRUNK_MARKERS, max_gap, trunk_template
@@ -944,9 +1032,10 @@ def process_arm_episode(
     filled: dict[str, np.ndarray] = {role: trunk[:, i] for i, role in enumerate(TRUNK_MARKERS)}
     arm_filled: dict[str, int] = {}
     for role in arm_roles:
-        points = np.asarray(markers[role], dtype=float)
         try:
-            filled[role], count = fill_by_interpolation(points, occluded(points), max_gap, role)
+            filled[role], count = fill_by_interpolation(
+                arm_points[role], arm_missing[role], max_gap, role
+            )
         except UnfillableGapError as error:
             raise UnfillableGapError(f"{name}: {error}") from None
         if count:

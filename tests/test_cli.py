@@ -179,7 +179,7 @@ def test_usage_errors_are_short_and_fail(site, tmp_path, capsys):
     assert main(["train", *TOY, "model.name=nope", run]) == 1
     assert "PluginNotFoundError: no model named 'nope'; known: " in capsys.readouterr().err
     assert main(["train", *TOY, "+model._target_=os.system", run]) == 1
-    assert "uses _target_" in capsys.readouterr().err
+    assert "model._target_ = 'os.system': a config may not name a Python callable" in capsys.readouterr().err
     assert main(["reproduce", *TOY, f"model_path={tmp_path}", run]) == 1
     assert "is not a saved psmkit model" in capsys.readouterr().err
 
