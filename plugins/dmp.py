@@ -78,6 +78,10 @@ FORCING_SCALINGS = ("pastor", "difference", "none")
 #: Version of the arrays/metadata layout written by :meth:`DMPModel.to_data`.
 DATA_VERSION = 1
 
+#: Most basis functions per joint: far more than any movement needs, and a bound
+#: on what a config or a saved model can make the constructor allocate.
+MAX_BASIS = 1000
+
 #: Safety margin by which the canonical system is slowed past the measured need.
 _STRETCH_MARGIN = 1e-4
 #: Most re-integrations when stretching time for a constraint set.
@@ -218,8 +222,14 @@ class DMPModel(psmkit.TrajectoryModel):
         max_time_scaling: float = 10.0,
         solver_eps: float = 1e-9,
     ) -> None:
-        if isinstance(n_basis, bool) or not isinstance(n_basis, int | np.integer) or n_basis < 2:
-            raise ConfigError(f"dmp option n_basis must be an integer >= 2, got {n_basis!r}")
+        if (
+            isinstance(n_basis, bool)
+            or not isinstance(n_basis, int | np.integer)
+            or not 2 <= n_basis <= MAX_BASIS
+        ):
+            raise ConfigError(
+                f"dmp option n_basis must be an integer from 2 to {MAX_BASIS}, got {n_basis!r}"
+            )
         self.n_basis = int(n_basis)
         self.alpha = _check_positive("alpha", alpha)
         self.beta = _check_positive("beta", beta)
@@ -661,6 +671,14 @@ class DMPModel(psmkit.TrajectoryModel):
         } - set(arrays)
         if missing:
             raise ModelFormatError(f"dmp: saved data lacks arrays {sorted(missing)}")
+        weights = np.asarray(arrays["weights"])
+        n_basis = meta["options"].get("n_basis", 20)
+        if weights.ndim != 2 or weights.shape != (len(meta["joint_names"]), n_basis):
+            # checked before the constructor, which builds n_basis basis functions
+            raise ModelFormatError(
+                f"dmp: weights have shape {weights.shape}, expected "
+                f"({len(meta['joint_names'])}, {n_basis!r}) from joint_names and n_basis"
+            )
         model = cls(**meta["options"])
         model.joint_names = tuple(meta["joint_names"])
         model.weights_ = np.asarray(arrays["weights"], dtype=float)

@@ -307,15 +307,16 @@ def _hydra_app(command: str) -> Callable[[], Any]:
     import hydra
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
-    from omegaconf import DictConfig, OmegaConf
+    from omegaconf import DictConfig
+
+    from psmkit.hydra_guard import resolved
 
     work = HYDRA_COMMANDS[command]
 
     def task(cfg: DictConfig) -> None:
         runtime = HydraConfig.get()
-        config = OmegaConf.to_container(cfg, resolve=True)
-        assert isinstance(config, dict)
         try:
+            config = resolved(cfg)
             registry = _load_registry()
             work(config, Path(runtime.runtime.output_dir), list(runtime.overrides.task), registry)
         except PsmkitError as error:

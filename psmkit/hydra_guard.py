@@ -25,11 +25,12 @@ import hydra._internal.hydra as hydra_internal
 from hydra._internal.config_loader_impl import ConfigLoaderImpl
 from hydra.errors import CompactHydraException
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from psmkit.config_guard import unsafe_entries
 from psmkit.errors import ConfigError, UnsafeConfigError
 
-__all__ = ["RefusedConfigError", "GuardedConfigLoader", "check_config", "guarded"]
+__all__ = ["RefusedConfigError", "GuardedConfigLoader", "check_config", "guarded", "resolved"]
 
 
 class RefusedConfigError(UnsafeConfigError, CompactHydraException):
@@ -46,6 +47,24 @@ def check_config(config: Any, source: str) -> None:
     if problems:
         details = "; ".join(problems)
         raise RefusedConfigError(f"psmkit refused the config {source}: {details}")
+
+
+def resolved(config: DictConfig) -> dict[str, Any]:
+    """The job config as plain containers, interpolations resolved.
+
+    Raises
+    ------
+    ConfigError
+        For an interpolation that does not resolve (``${oc.env:NOPE}``, a
+        missing key), which would otherwise end the command with a traceback.
+    """
+    try:
+        plain = OmegaConf.to_container(config, resolve=True)
+    except OmegaConfBaseException as error:
+        raise ConfigError(f"the config does not resolve: {error}".replace("\n", " ")) from None
+    if not isinstance(plain, dict):  # pragma: no cover - a primary config is a mapping
+        raise ConfigError(f"the config is a {type(plain).__name__}, not a mapping")
+    return plain
 
 
 class GuardedConfigLoader(ConfigLoaderImpl):

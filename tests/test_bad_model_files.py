@@ -135,3 +135,15 @@ def test_writers_store_only_what_readers_accept(tmp_path):
     with pytest.raises(ModelFormatError, match=r"holds NaN or infinity"):
         write_model_files(tmp_path / "b", {"config": {"v": float("inf")}}, {})
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_a_huge_basis_count_in_a_saved_dmp_is_refused_at_once(saved, tmp_path):
+    # the fuzzer found a mutated n_basis that made loading take 68 s (the basis was built first)
+    import time
+
+    path = copy(saved, tmp_path / "m")
+    edit_json(path, lambda d: d["components"]["model"]["meta"]["options"].__setitem__("n_basis", 300_000_000))
+    started = time.monotonic()
+    with pytest.raises(ModelFormatError, match=r"dmp: weights have shape \(4, 20\), expected \(4, 300000000\)"):
+        psmkit.load_model(path)
+    assert time.monotonic() - started < 1.0

@@ -232,8 +232,9 @@ def test_difference_scaling_refuses_joints_that_never_move(demos):
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        ({"n_basis": 1}, "n_basis must be an integer >= 2"),
-        ({"n_basis": 2.5}, "n_basis must be an integer >= 2"),
+        ({"n_basis": 1}, "n_basis must be an integer from 2 to 1000"),
+        ({"n_basis": 2.5}, "n_basis must be an integer from 2 to 1000"),
+        ({"n_basis": 10**8}, "n_basis must be an integer from 2 to 1000, got 100000000"),
         ({"alpha": 0}, "alpha must be a positive number"),
         ({"beta": "x"}, "beta must be a positive number"),
         ({"alpha_z": -1}, "alpha_z must be a positive number or null"),
