@@ -12,6 +12,7 @@ nav:
   - Command line and configs: cli.md
   - Sweeps and clusters: sweeps.md
   - Writing a plugin: plugins.md
+  - Reliability and security: reliability.md
   - Python API: api.md
 markdown_extensions:
   - admonition

@@ -34,7 +34,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from psmkit.errors import PluginLoadWarning, PsmkitError
+from psmkit.errors import PluginLoadWarning, PsmkitError, UnsafeConfigError
 from psmkit.registry import Registry
 
 __all__ = ["main", "CONFIG_PATH", "CONFIG_NAME", "HYDRA_COMMANDS"]
@@ -378,9 +378,9 @@ def _run_hydra(command: str, argv: list[str]) -> int:
 
         with guarded():  # no config composed here can make Hydra run a callable
             app()
-    except PsmkitError as error:  # the guard cannot hold on this Hydra
+    except PsmkitError as error:  # the guard cannot hold on this Hydra, or HYDRA_FULL_ERROR is set
         print(f"psmkit {command}: {type(error).__name__}: {error}", file=sys.stderr)
-        return 2
+        return 1 if isinstance(error, UnsafeConfigError) else 2
     except SystemExit as stop:
         code = stop.code
         return code if isinstance(code, int) else (0 if code is None else 1)

@@ -52,6 +52,8 @@ CASE_TIMEOUT_S = 60.0
 
 #: How the cases of each target ended: target -> outcome -> count.
 OUTCOMES: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
+#: What the cases met on the way that is not an outcome (e.g. ezc3d children that hung).
+NOTES: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
 _STARTED = time.monotonic()
 _TIMES: dict[str, float] = collections.defaultdict(float)
 
@@ -107,11 +109,14 @@ def pytest_terminal_summary(terminalreporter: Any) -> None:
             target: {"cases": sum(counts.values()), "seconds": round(_TIMES[target], 1), **dict(counts)}
             for target, counts in sorted(OUTCOMES.items())
         },
+        "notes": {target: dict(counts) for target, counts in sorted(NOTES.items())},
     }
     terminalreporter.section(f"psmkit fuzz outcomes (max_examples={profile})")
     for target, entry in report["targets"].items():
         outcomes = ", ".join(f"{k} {v}" for k, v in sorted(entry.items()) if k not in ("cases", "seconds"))
         terminalreporter.write_line(f"{target}: {entry['cases']} cases in {entry['seconds']} s: {outcomes}")
+    for target, notes in report["notes"].items():
+        terminalreporter.write_line(f"{target}, contained: " + ", ".join(f"{k} {v}" for k, v in sorted(notes.items())))
     path = os.environ.get("PSMKIT_FUZZ_REPORT")
     if path:
         Path(path).write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")

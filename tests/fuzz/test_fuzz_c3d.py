@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_case
+from conftest import NOTES, run_case
 from hypothesis import given
 from hypothesis import strategies as st
 from mutations import mutated_bytes
@@ -57,6 +57,10 @@ def test_damaged_c3d_files_are_kept_or_dropped_with_a_reason(payload, strict):
             assert kept | {d.name for d in dataset.dropped} == {"therapist/valid", "correct/damaged"}
             for demo in demos:
                 assert np.all(np.isfinite(demo.q))
+            for item in dataset.dropped:  # what the child process contained
+                for sign, note in (("did not finish", "ezc3d hang"), ("of memory", "ezc3d memory"), ("crashed", "ezc3d crash")):
+                    if sign in item.reason:
+                        NOTES["c3d"][note] += 1
 
         run_case("c3d", load)
     finally:
