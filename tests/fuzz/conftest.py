@@ -71,8 +71,12 @@ def _alarm(signum: int, frame: Any) -> None:
     raise CaseTimeout(f"the case ran longer than {CASE_TIMEOUT_S:g} s")
 
 
-def run_case(target: str, case: Callable[[], Any]) -> Any:
-    """Run one fuzz case; record ``ok`` or its psmkit error; let anything else fail the test."""
+def run_case(target: str, case: Callable[[], Any], accepted: tuple[type[BaseException], ...] = ()) -> Any:
+    """Run one fuzz case; record ``ok`` or its psmkit error; let anything else fail the test.
+
+    ``accepted`` are other exception types that count as a clear error for
+    this target (Hydra's own override errors); they are recorded by name.
+    """
     previous = signal.signal(signal.SIGALRM, _alarm)
     signal.setitimer(signal.ITIMER_REAL, CASE_TIMEOUT_S)
     started = time.monotonic()
@@ -80,6 +84,9 @@ def run_case(target: str, case: Callable[[], Any]) -> Any:
         result = case()
     except psmkit.PsmkitError as error:
         OUTCOMES[target][type(error).__name__] += 1
+        return error
+    except accepted as error:
+        OUTCOMES[target][f"{error.__module__.split('.')[0]} {type(error).__name__}"] += 1
         return error
     except CaseTimeout:
         OUTCOMES[target]["hang"] += 1

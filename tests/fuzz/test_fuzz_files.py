@@ -50,8 +50,10 @@ def mutated_csv(draw: st.DrawFn) -> bytes:
     for _ in range(draw(st.integers(1, 4))):
         row = draw(st.integers(0, len(rows) - 1))
         edit = draw(st.sampled_from(["cell", "drop_cell", "add_cell", "drop_row", "dup_row"]))
-        if edit == "cell":
+        if edit == "cell" and rows[row]:
             rows[row][draw(st.integers(0, len(rows[row]) - 1))] = draw(odd_text).replace("\n", " ")
+        elif edit == "cell":
+            pass  # an emptied row has no cell to damage
         elif edit == "drop_cell" and rows[row]:
             rows[row].pop(draw(st.integers(0, len(rows[row]) - 1)))
         elif edit == "add_cell":

@@ -90,9 +90,7 @@ def build(config: dict) -> None:
     for kind, key in (("objective", "objectives"), ("constraint", "constraints")):
         for spec in component_list(config, key):
             create_component(REGISTRY, kind, spec.pop("name"), spec)
-    name, options = dataset_spec(config)
-    if name == "synthetic":  # the others read folders; building them checks their options
-        options = {k: v for k, v in options.items()}
+    name, options = dataset_spec(config)  # building a dataset checks its options, reads nothing
     create_component(REGISTRY, "dataset", name, options)
 
 
@@ -110,31 +108,16 @@ def test_overrides_compose_and_build_or_raise_a_clear_error(case):
 
     def run():
         base = composed(group, option)
-        if isinstance(base, HydraException):
-            return base  # e.g. a group option that does not exist
-        if isinstance(base, Exception):
+        if isinstance(base, Exception):  # e.g. a group option that does not exist
             raise base
         config = copy.deepcopy(base)
-        try:
-            parsed = PARSER.parse_overrides(values)
-            with open_dict(config):
-                ConfigLoaderImpl._apply_overrides_to_config(parsed, config)
-        except HydraException as error:
-            return error  # Hydra's own one-line usage error
+        parsed = PARSER.parse_overrides(values)
+        with open_dict(config):
+            ConfigLoaderImpl._apply_overrides_to_config(parsed, config)
         check_config(config, f"composed with the overrides {values}")
         with open_dict(config):
             del config["hydra"]
         build(resolved(config))
 
-    result = run_case("hydra overrides", lambda: _hydra_errors_counted(run))
-    assert result is None or isinstance(result, (psmkit.PsmkitError, HydraException))
-
-
-def _hydra_errors_counted(run):
-    from conftest import OUTCOMES
-
-    result = run()
-    if isinstance(result, HydraException):
-        OUTCOMES["hydra overrides"][f"Hydra {type(result).__name__}"] += 1
-        OUTCOMES["hydra overrides"]["ok"] -= 1  # run_case counts the return as ok
-    return result
+    # Hydra's own errors (an override it cannot parse or apply) are one-line usage errors in the CLI
+    run_case("hydra overrides", run, accepted=(HydraException,))

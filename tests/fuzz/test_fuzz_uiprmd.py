@@ -44,8 +44,10 @@ def damaged_text(draw: st.DrawFn) -> bytes:
         elif edit == "cut_mid_row":
             rows = rows[: frame + 1]
             rows[-1] = rows[-1][: draw(st.integers(0, len(rows[-1])))]
-        elif edit == "cell":
+        elif edit == "cell" and rows[frame]:
             rows[frame][draw(st.integers(0, len(rows[frame]) - 1))] = draw(odd_text).replace("\n", " ").replace(",", ";")
+        elif edit == "cell":
+            pass  # an emptied row has no cell to damage
         elif edit in ("zero_marker", "spike"):
             marker = draw(st.integers(0, len(MARKERS) - 1))
             length = draw(st.integers(1, 60)) if edit == "zero_marker" else 1
