@@ -50,7 +50,9 @@ square to the spread it learns from its training demonstrations.
 
 from __future__ import annotations
 
+import logging
 import math
+import warnings
 import weakref
 from collections.abc import Sequence
 from typing import Any, ClassVar
@@ -84,6 +86,8 @@ __all__ = [
     "Rhythm",
     "register",
 ]
+
+log = logging.getLogger("psmkit.objectives")
 
 _DEG = math.pi / 180.0
 _ANGLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -172,7 +176,11 @@ class AnatomicalFamily(psmkit.BasisObjective):
             return []
         lacking = sorted({s for d in demos for s in self.missing_signals(d)})
         if lacking:
-            raise ConfigError(f"objective {self.name!r} needs the signal(s) {lacking}, which training demonstrations lack")
+            text = (f"objective {self.name!r} needs the signal(s) {lacking}, which training demonstrations lack; "
+                    "its bases are left out")
+            warnings.warn(text, stacklevel=2)
+            log.warning(text)
+            return []
         if not self.distributed:
             return [psmkit.Basis(self.name, self.group, self.name, 0, None, model_side=False)]
         bases = []

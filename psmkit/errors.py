@@ -11,10 +11,12 @@ __all__ = [
     "PsmkitError",
     "DemonstrationError",
     "NonFiniteValuesError",
+    "NonNumericValuesError",
     "NonIncreasingTimeError",
     "TooFewSamplesError",
     "DimensionMismatchError",
     "LooksLikeDegreesError",
+    "LooksLikeMillisecondsError",
     "PhaseMonotonicityError",
     "DatasetError",
     "PluginError",
@@ -26,6 +28,8 @@ __all__ = [
     "InfeasibleError",
     "ConfigError",
     "UnsupportedError",
+    "UnsafeConfigError",
+    "PoseError",
     "PluginLoadWarning",
     "RecordingFormatError",
     "UnreadableFileError",
@@ -51,6 +55,10 @@ class NonFiniteValuesError(DemonstrationError):
     """A demonstration holds NaN or infinite values."""
 
 
+class NonNumericValuesError(DemonstrationError):
+    """A demonstration's array holds values that are not real numbers (complex, boolean, text)."""
+
+
 class NonIncreasingTimeError(DemonstrationError):
     """A demonstration's time stamps do not strictly increase."""
 
@@ -65,6 +73,10 @@ class DimensionMismatchError(DemonstrationError):
 
 class LooksLikeDegreesError(DemonstrationError):
     """Joint positions exceed what radians can plausibly hold."""
+
+
+class LooksLikeMillisecondsError(DemonstrationError):
+    """Time stamps span or step more than seconds can plausibly hold (milliseconds, frame numbers)."""
 
 
 class PhaseMonotonicityError(DemonstrationError):
@@ -113,6 +125,12 @@ class ConfigError(PsmkitError, ValueError):
 class UnsupportedError(ConfigError):
     """A plugin was asked for a capability it does not offer (a model for a constraint set it
     cannot honour, a learner for a problem method the model does not provide, ...)."""
+class UnsafeConfigError(ConfigError):
+    """A config would make psmkit or Hydra run a callable (``_target_``, logging factories, ...)."""
+
+
+class PoseError(PsmkitError, ValueError):
+    """A start or goal pose is not a finite joint vector of the model's size within the joint bound."""
 
 
 class PluginLoadWarning(UserWarning):

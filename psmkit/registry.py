@@ -288,7 +288,9 @@ def load_registry(
             try:
                 plugin = entry_point.load()
                 registry._register_plugin(plugin, entry_point.name, distribution, version, builtin=False)
-            except Exception as error:  # a broken plugin must not break unrelated runs
+            except KeyboardInterrupt:
+                raise
+            except BaseException as error:  # a broken plugin (even one that exits) must not break unrelated runs
                 _forget(manager, entry_point.name)
                 registry._current = (entry_point.name, distribution, version, False)
                 registry.record_failure(entry_point.name, error)
