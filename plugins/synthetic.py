@@ -147,6 +147,7 @@ from __future__ import annotations
 import math
 import operator
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -154,19 +155,28 @@ import numpy as np
 import psmkit
 from psmkit.demonstration import LABELS
 from psmkit.errors import ConfigError
+from psmkit.kinematics import angles_from_vectors, arm_vectors
 
 __all__ = [
     "JOINT_NAMES",
     "EXERCISES",
     "ERROR_TYPES",
     "ROLES",
+    "SIGNALS",
+    "THERAPIST",
+    "PEOPLE",
+    "MAX_PEOPLE",
     "EXERCISE_SPECS",
-    "ROLE_VARIATION",
+    "REPETITION_VARIATION",
+    "PROFILE_SPECS",
     "ERROR_SPECS",
     "COUNTS",
     "COMMON",
+    "Person",
     "SyntheticDataset",
     "generate",
+    "profiles",
+    "subject_name",
     "register",
 ]
 
@@ -196,8 +206,19 @@ ERROR_TYPES: tuple[str, ...] = (
 #: Roles (``Demonstration.label``), in the order they are listed.
 ROLES: tuple[str, ...] = tuple(LABELS)
 
-#: Demonstrations per role (``erroneous``: per error type).
-COUNTS: dict[str, int] = {"therapist": 3, "correct": 10, "erroneous": 3}
+#: The auxiliary signals of every demonstration [rad].
+SIGNALS: tuple[str, ...] = ("trunk_tilt", "trunk_lean_sagittal", "trunk_lean_frontal")
+
+#: ``metadata["subject"]`` of the therapist; the other people are ``person_01``, ``person_02``, ...
+THERAPIST = "therapist"
+
+#: Default number of people besides the therapist (option ``people``), and the most allowed.
+PEOPLE = 6
+MAX_PEOPLE = 99
+
+#: Demonstrations per person and group: the therapist's training demonstrations
+#: (the therapist only), correct executions, erroneous ones per error type.
+COUNTS: dict[str, int] = {"therapist": 3, "correct": 7, "erroneous": 1}
 
 # ------------------------------------------------------------------ generation parameters
 #: Per exercise: nominal duration [s] of the full (uncropped) movement, start and
@@ -206,6 +227,7 @@ COUNTS: dict[str, int] = {"therapist": 3, "correct": 10, "erroneous": 3}
 #: the main joint, the off-axis joint and sign of ``path_drift``, the candidate
 #: joints and signs of ``wrong_start``, the direction of ``trunk_lean`` and how
 #: ``bent_elbow`` shows (``held`` throughout, or ``growing`` with the movement).
+#: The poses are the therapist's; the other people's follow from their profiles.
 EXERCISE_SPECS: dict[str, dict[str, Any]] = {
     "shoulder_press": {
         "duration_s": 1.5,
@@ -257,35 +279,59 @@ EXERCISE_SPECS: dict[str, dict[str, Any]] = {
     },
 }
 
-#: Natural variation per role, standard deviations of normal draws clipped at 2 sigma:
-#: ``amplitude`` (fraction of the range), ``duration`` (fraction), ``start_deg`` and
-#: ``end_deg`` (posture offsets per joint), ``path_deg`` (first sine mode of the path
-#: deviation; the second has half of it), ``skew`` (spread of the speed-peak skew,
-#: around ``skew_mean``), ``lean_deg`` (natural trunk lean, half-normal).
-ROLE_VARIATION: dict[str, dict[str, float]] = {
-    "therapist": {"amplitude": 0.015, "duration": 0.03, "start_deg": 0.6, "end_deg": 0.6,
-                  "path_deg": 1.0, "skew": 0.05, "lean_deg": 0.5},
-    "correct": {"amplitude": 0.03, "duration": 0.05, "start_deg": 1.2, "end_deg": 1.2,
-                "path_deg": 2.5, "skew": 0.10, "lean_deg": 1.5},
-    "erroneous": {"amplitude": 0.03, "duration": 0.05, "start_deg": 1.2, "end_deg": 1.2,
-                  "path_deg": 2.5, "skew": 0.10, "lean_deg": 1.5},
+#: Direction of a trunk lean as (sagittal, frontal) components of the
+#: ``trunk_lean_sagittal`` (+ forward) and ``trunk_lean_frontal`` (+ away from the arm) signals.
+_LEAN_DIRECTION: dict[str, tuple[float, float]] = {
+    "backward": (-1.0, 0.0),
+    "side bend away from the arm": (0.0, 1.0),
 }
 
-#: Shared by every role: mean skew of the speed peak (positive = early peak), crop
-#: threshold range (fraction of peak speed), sensor noise [rad], trunk-tilt baseline
-#: range [rad], sway amplitude range [rad] and frequency range [Hz], trunk-tilt noise [rad].
+#: Repetition-to-repetition variation of every person (one body repeating an
+#: exercise), standard deviations of normal draws clipped at 2 sigma:
+#: ``amplitude`` (fraction of the range), ``duration`` (fraction), ``start_deg``
+#: and ``end_deg`` (posture offsets per joint), ``path_deg`` (first sine mode of
+#: the path deviation; the second has half of it), ``skew`` (spread of the
+#: speed-peak skew, around ``skew_mean``), ``lean_deg`` (natural trunk lean,
+#: half-normal), ``tilt_baseline_rad`` (of the trunk's baseline, per component).
+REPETITION_VARIATION: dict[str, float] = {
+    "amplitude": 0.015, "duration": 0.03, "start_deg": 0.6, "end_deg": 0.6,
+    "path_deg": 1.0, "skew": 0.05, "lean_deg": 0.5, "tilt_baseline_rad": 0.002,
+}
+
+#: Between-person variation: each person's profile, relative to the therapist
+#: (whose profile is the identity), as ``(mean, sd)`` of normal draws clipped at
+#: 2 sigma around the mean: ``plane_deg`` (rotation of the arm's path about the
+#: thorax's vertical axis, + towards forward), ``tempo`` (factor on every
+#: duration; > 1 slower), ``range`` (factor on the range of motion),
+#: ``offsets_deg`` (constant per joint, order of :data:`JOINT_NAMES`; flexion
+#: has none, the plane of elevation stands for it), and ``trunk_baseline_rad``
+#: (uniform range of the magnitude of the trunk's resting tilt, its direction
+#: uniform).
+PROFILE_SPECS: dict[str, Any] = {
+    "plane_deg": (0.0, 7.0),
+    "tempo": (1.0, 0.15),
+    "range": (1.0, 0.05),
+    "offsets_deg": ((0.0, 5.0), (0.0, 0.0), (0.0, 5.0), (4.0, 5.0)),
+    "trunk_baseline_rad": (0.02, 0.06),
+}
+
+#: Shared by everyone: mean skew of the speed peak (positive = early peak), crop
+#: threshold range (fraction of peak speed), sensor noise [rad], postural sway
+#: amplitude range [rad] and frequency range [Hz] (per trunk-lean component),
+#: trunk-lean noise [rad], and the soft cap on shoulder flexion [rad] (knee,
+#: limit) that keeps every pose away from the convention's singularity.
 COMMON: dict[str, Any] = {
     "skew_mean": 0.08,
     "crop_fraction": (0.01, 0.04),
     "noise_rad": 0.003,
-    "tilt_baseline_rad": (0.02, 0.06),
     "sway_rad": (0.002, 0.004),
     "sway_hz": (0.2, 1.0),
     "tilt_noise_rad": 0.0015,
+    "flexion_cap_rad": (1.33, 1.39),
 }
 
-#: Per error type: magnitude range (unit ``unit``) drawn stratified over the
-#: repetitions, and the characteristic that should reveal it.
+#: Per error type: magnitude range (unit ``unit``), spread over the people, and
+#: the characteristic that should reveal it.
 ERROR_SPECS: dict[str, dict[str, Any]] = {
     "reduced_range": {"magnitude": (0.20, 0.30), "unit": "fraction", "reveals": "range of motion, position"},
     "trunk_lean": {"magnitude": (12 * _DEG, 22 * _DEG), "unit": "rad", "reveals": "trunk tilt",
@@ -302,6 +348,85 @@ ERROR_SPECS: dict[str, dict[str, Any]] = {
 #: Points of the normalised-time grid the speed profile is integrated on.
 _GRID = 2001
 _SAMPLE_RATE_RANGE = (50.0, 10_000.0)
+#: Golden-ratio step of the sequence that spreads error magnitudes over the people.
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+#: Tags of the random streams (the therapist's training demonstrations keep the
+#: 5-word streams ``(seed, exercise, 0, 0, index)`` of the earlier one-person set).
+_DEMO_STREAM, _PROFILE_STREAM, _STRATUM_STREAM = 1, 2, 3
+_TRAINING_GROUP = -1
+
+
+# ------------------------------------------------------------------------------ people
+@dataclass(frozen=True)
+class Person:
+    """One simulated body: its profile relative to the therapist (see :data:`PROFILE_SPECS`).
+
+    Attributes
+    ----------
+    subject : str
+        ``therapist`` or ``person_NN``; ``metadata["subject"]``.
+    number : int
+        0 for the therapist, ``NN`` for ``person_NN``.
+    plane_deg : float
+        Rotation of the arm's path about the thorax's vertical axis [deg], + towards forward.
+    tempo : float
+        Factor on every duration (> 1: slower).
+    range : float
+        Factor on the range of motion.
+    offsets_deg : tuple of float
+        Constant joint-angle offsets [deg], order of :data:`JOINT_NAMES`.
+    trunk_baseline_rad : tuple of float
+        The trunk's resting lean (sagittal + forward, frontal + away from the arm) [rad].
+    """
+
+    subject: str
+    number: int
+    plane_deg: float
+    tempo: float
+    range: float
+    offsets_deg: tuple[float, ...]
+    trunk_baseline_rad: tuple[float, float]
+
+    def metadata(self) -> dict[str, Any]:
+        """The profile as ``metadata`` entries (``person_*``)."""
+        return {
+            "person_plane_deg": self.plane_deg,
+            "person_tempo": self.tempo,
+            "person_range": self.range,
+            "person_offsets_deg": dict(zip(JOINT_NAMES, self.offsets_deg, strict=True)),
+            "person_trunk_baseline_rad": {"sagittal": self.trunk_baseline_rad[0],
+                                          "frontal": self.trunk_baseline_rad[1]},
+        }
+
+
+def subject_name(number: int) -> str:
+    """``metadata["subject"]`` of person ``number``: ``therapist`` for 0, else ``person_NN``."""
+    return THERAPIST if number == 0 else f"person_{number:02d}"
+
+
+def _person(seed: int, number: int) -> Person:
+    """Person ``number``'s profile, from its own random stream (the same in every exercise)."""
+    rng = np.random.default_rng([seed, _PROFILE_STREAM, number])
+    plane, tempo, range_, offsets = 0.0, 1.0, 1.0, [0.0] * len(JOINT_NAMES)
+    if number > 0:
+        mean, sd = PROFILE_SPECS["plane_deg"]
+        plane = mean + _normal(rng, sd)
+        mean, sd = PROFILE_SPECS["tempo"]
+        tempo = mean + _normal(rng, sd)
+        mean, sd = PROFILE_SPECS["range"]
+        range_ = mean + _normal(rng, sd)
+        offsets = [mean + _normal(rng, sd) for mean, sd in PROFILE_SPECS["offsets_deg"]]
+    magnitude = rng.uniform(*PROFILE_SPECS["trunk_baseline_rad"])
+    direction = rng.uniform(0.0, 2.0 * np.pi)
+    return Person(
+        subject=subject_name(number),
+        number=number,
+        plane_deg=float(plane),
+        tempo=float(tempo),
+        range=float(range_),
+        offsets_deg=tuple(float(v) for v in offsets),
+        trunk_baseline_rad=(float(magnitude * math.cos(direction)), float(magnitude * math.sin(direction))),
+    )
 
 
 # --------------------------------------------------------------------------- generation
@@ -313,7 +438,6 @@ def _normal(rng: np.random.Generator, sigma: float, size: int | None = None) -> 
 def _progress_in_time(
     rng: np.random.Generator,
     duration_s: float,
-    variation: dict[str, float],
     jerky: tuple[str, float] | None,
     sample_rate: float,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -324,6 +448,7 @@ def _progress_in_time(
     last exceeds a small fraction of its peak.
     """
     jerky_spec = ERROR_SPECS["jerky"]
+    variation = REPETITION_VARIATION
     duration = duration_s * (1.0 + _normal(rng, variation["duration"]))
     skew = COMMON["skew_mean"] + _normal(rng, variation["skew"])
     crop = rng.uniform(*COMMON["crop_fraction"])
@@ -353,43 +478,104 @@ def _progress_in_time(
     return t, s
 
 
-def _demonstration(
+def _stratum(seed: int, error: str, person: Person) -> float:
+    """Where in its error's magnitude range ``person``'s erroneous execution lies (0..1).
+
+    A golden-ratio sequence over the people from a per-(seed, error) start: any
+    number of people covers the range evenly, and adding people changes no
+    one's magnitude. Per error type it is the same in every exercise.
+    """
+    start = np.random.default_rng([seed, _STRATUM_STREAM, ERROR_TYPES.index(error)]).uniform()
+    k = person.number // 2 if error == "jerky" else person.number  # two kinds, alternating
+    return float((start + k * _GOLDEN) % 1.0)
+
+
+def _rotate_plane(q: np.ndarray, plane: float) -> np.ndarray:
+    """``q`` with the arm rotated by ``plane`` [rad] about the thorax's vertical axis (L towards f)."""
+    d, w = arm_vectors(q)
+    c, s = math.cos(plane), math.sin(plane)
+    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # on (f, L, u) components
+    rotated = angles_from_vectors(d @ rotation, w @ rotation, unwrap=False)
+    # the branch of q1 and q3 nearest q's (a rotation by a few degrees moves them by less than pi)
+    rotated[:, [0, 2]] += 2.0 * np.pi * np.round((q[:, [0, 2]] - rotated[:, [0, 2]]) / (2.0 * np.pi))
+    return rotated
+
+
+def _soft_cap(x: np.ndarray, knee: float, limit: float) -> np.ndarray:
+    """``x`` unchanged up to ``|x| = knee``, then bending smoothly (C2) towards ``limit``."""
+    over = np.abs(x) > knee
+    if not over.any():
+        return x
+    out = x.copy()
+    width = limit - knee
+    out[over] = np.sign(x[over]) * (knee + width * np.tanh((np.abs(x[over]) - knee) / width))
+    return out
+
+
+@dataclass
+class _Draft:
+    """A demonstration before the person's body is applied: the path in the therapist's frame."""
+
+    exercise: str
+    person: Person
+    role: str
+    error: str | None
+    index: int
+    seed: int
+    rng: np.random.Generator
+    t: np.ndarray
+    s: np.ndarray
+    q: np.ndarray
+    magnitude: float
+    error_joints: list[str]
+    jerky_kind: str | None
+
+
+def _draft(
     exercise: str,
+    person: Person,
     role: str,
     error: str | None,
     index: int,
     seed: int,
     sample_rate: float,
-    therapist_baseline: float,
-) -> psmkit.Demonstration:
-    """One demonstration, from its own random stream."""
+) -> _Draft:
+    """One demonstration's timing, path and joint errors, from its own random stream."""
     spec = EXERCISE_SPECS[exercise]
-    variation = ROLE_VARIATION[role]
-    stream = [seed, EXERCISES.index(exercise), ROLES.index(role),
-              0 if error is None else 1 + ERROR_TYPES.index(error), index]
+    variation = REPETITION_VARIATION
+    ex = EXERCISES.index(exercise)
+    if role == "therapist":
+        stream = [seed, ex, 0, 0, index]
+    else:
+        group = 0 if error is None else 1 + ERROR_TYPES.index(error)
+        stream = [seed, _DEMO_STREAM, ex, person.number, group, index]
     rng = np.random.default_rng(stream)
+    rng.uniform()  # keeps the draws of the therapist's training demonstrations those of the earlier set
     n_joints = len(JOINT_NAMES)
     joint = {name: k for k, name in enumerate(JOINT_NAMES)}
 
-    # the error's magnitude, stratified over the repetitions
+    # the error's magnitude, spread over the people
     magnitude = 0.0
-    stratum = (index - 1 + rng.uniform()) / COUNTS["erroneous"]
     jerky: tuple[str, float] | None = None
     jerky_kind = None
-    if error == "jerky":
-        jerky_kind = "hesitation" if index % 2 == 1 else "oscillation"
-        low, high = ERROR_SPECS["jerky"]["magnitude"][jerky_kind]
-        magnitude = low + (high - low) * stratum
-        jerky = (jerky_kind, magnitude)
-    elif error is not None:
-        low, high = ERROR_SPECS[error]["magnitude"]
-        magnitude = low + (high - low) * stratum
+    if error is not None:
+        stratum = _stratum(seed, error, person)
+        if error == "jerky":
+            jerky_kind = "hesitation" if person.number % 2 == 0 else "oscillation"
+            low, high = ERROR_SPECS["jerky"]["magnitude"][jerky_kind]
+            magnitude = low + (high - low) * stratum
+            jerky = (jerky_kind, magnitude)
+        else:
+            low, high = ERROR_SPECS[error]["magnitude"]
+            magnitude = low + (high - low) * stratum
 
-    t, s = _progress_in_time(rng, spec["duration_s"], variation, jerky, sample_rate)
+    t, s = _progress_in_time(rng, spec["duration_s"] * person.tempo, jerky, sample_rate)
 
-    # the natural path
+    # the natural path of this body
     start = np.asarray(spec["start"]) + _normal(rng, variation["start_deg"] * _DEG, n_joints)
-    amplitude = 1.0 + _normal(rng, variation["amplitude"])
+    # the person's range scales the shoulder's motion; the elbow cannot extend past straight
+    body_range = np.where(np.arange(n_joints) == joint["elbow_flexion"], 1.0, person.range)
+    amplitude = body_range * (1.0 + _normal(rng, variation["amplitude"]))
     end_offset = _normal(rng, variation["end_deg"] * _DEG, n_joints)
     modes = np.stack([_normal(rng, variation["path_deg"] * _DEG, n_joints),
                       _normal(rng, 0.5 * variation["path_deg"] * _DEG, n_joints)])
@@ -400,10 +586,11 @@ def _demonstration(
     main = joint[spec["main_joint"]]
     error_joints: list[str] = []
     if error == "reduced_range":
-        amplitude = 1.0 - magnitude
+        amplitude = body_range * (1.0 - magnitude)
         error_joints = list(JOINT_NAMES)
     elif error == "trunk_lean":
-        amplitude *= 1.0 - ERROR_SPECS["trunk_lean"]["arm_fraction"] * magnitude / abs(displacement[main])
+        amplitude = amplitude * (
+            1.0 - ERROR_SPECS["trunk_lean"]["arm_fraction"] * magnitude / abs(displacement[main]))
         error_joints = [spec["main_joint"]]
     bend = np.asarray(spec["bend"])
     w = s[:, None] + bend * s[:, None] * (1.0 - s[:, None])
@@ -422,54 +609,77 @@ def _demonstration(
         error_joints = ["elbow_flexion"]
     elif error == "wrong_start":
         candidates = spec["wrong_start"]
-        chosen = [candidates[0], candidates[2]] if index % 3 == 0 else [candidates[(index - 1) % 3]]
+        k = person.number % 3
+        chosen = [candidates[0], candidates[2]] if k == 2 else [candidates[k]]
         x = np.clip(s / ERROR_SPECS["wrong_start"]["converged_at"], 0.0, 1.0)
         remaining = 1.0 - x**2 * (3.0 - 2.0 * x)
         for name, sign in chosen:
             q[:, joint[name]] += sign * magnitude * remaining
         error_joints = [name for name, _ in chosen]
+
+    return _Draft(exercise, person, role, error, index, seed, rng, t, s, q, float(magnitude), error_joints,
+                  jerky_kind)
+
+
+def _finish(draft: _Draft, q: np.ndarray) -> psmkit.Demonstration:
+    """The demonstration from its draft and its path ``q`` rotated into the person's plane of elevation.
+
+    Adds the person's angle offsets, the soft flexion cap, sensor noise and the trunk signals.
+    """
+    exercise, person, role, error, index = draft.exercise, draft.person, draft.role, draft.error, draft.index
+    rng, t, s, magnitude = draft.rng, draft.t, draft.s, draft.magnitude
+    spec = EXERCISE_SPECS[exercise]
+    variation = REPETITION_VARIATION
+    q = q + np.asarray(person.offsets_deg) * _DEG
+    q[:, 1] = _soft_cap(q[:, 1], *COMMON["flexion_cap_rad"])
     q += rng.normal(0.0, COMMON["noise_rad"], q.shape)
 
-    # the trunk tilt
-    if role == "therapist":
-        baseline = therapist_baseline + _normal(rng, 0.002)
-    else:
-        baseline = rng.uniform(*COMMON["tilt_baseline_rad"])
+    # the trunk: resting lean, natural (or erroneous) lean growing with the movement, sway, noise
+    baseline = np.asarray(person.trunk_baseline_rad) + _normal(rng, variation["tilt_baseline_rad"], 2)
     lean = abs(_normal(rng, variation["lean_deg"] * _DEG))
     if error == "trunk_lean":
         lean = magnitude
-    sway = np.zeros_like(t)
-    for _ in range(2):
-        sway += rng.uniform(*COMMON["sway_rad"]) * np.sin(
-            2.0 * np.pi * rng.uniform(*COMMON["sway_hz"]) * t + rng.uniform(0.0, 2.0 * np.pi))
-    # a magnitude: the tilt from vertical in any direction
-    tilt = np.abs(baseline + lean * s + sway + rng.normal(0.0, COMMON["tilt_noise_rad"], t.shape))
+    direction = _LEAN_DIRECTION[spec["lean"]]
+    components = []
+    for c in range(2):
+        sway = np.zeros_like(t)
+        for _ in range(2):
+            sway += rng.uniform(*COMMON["sway_rad"]) * np.sin(
+                2.0 * np.pi * rng.uniform(*COMMON["sway_hz"]) * t + rng.uniform(0.0, 2.0 * np.pi))
+        components.append(baseline[c] + direction[c] * lean * s + sway
+                          + rng.normal(0.0, COMMON["tilt_noise_rad"], t.shape))
+    sagittal, frontal = components
+    # projected angles of the thorax's up axis u ~ (tan sagittal, -tan frontal, 1); the tilt is its angle from vertical
+    tilt = np.arctan(np.hypot(np.tan(sagittal), np.tan(frontal)))
 
-    group = role if error is None else f"erroneous_{error}"
+    group_name = role if error is None else f"erroneous_{error}"
+    name = (f"{exercise}/therapist_{index:02d}" if role == "therapist"
+            else f"{exercise}/{person.subject}/{group_name}_{index:02d}")
     metadata: dict[str, Any] = {
         "exercise": exercise,
         "role": role,
         "error": error,
         "error_magnitude": float(magnitude),
         "error_unit": None if error is None else ERROR_SPECS[error]["unit"],
-        "error_joints": error_joints,
+        "error_joints": draft.error_joints,
         "index": index,
-        "seed": seed,
-        "subject": "therapist" if role == "therapist" else "patient",
+        "seed": draft.seed,
+        "subject": person.subject,
         "duration_s": float(t[-1]),
-        "trunk_tilt_baseline": float(baseline),
+        "trunk_tilt_baseline": float(np.hypot(*baseline)),
+        **person.metadata(),
         "source": "psmkit synthetic",
     }
-    if jerky_kind is not None:
-        metadata["jerky_kind"] = jerky_kind
+    if draft.jerky_kind is not None:
+        metadata["jerky_kind"] = draft.jerky_kind
     return psmkit.Demonstration(
         t=t,
         q=q,
         joint_names=JOINT_NAMES,
         label=role,
-        signals={"trunk_tilt": tilt},
+        signals={"trunk_tilt": tilt, "trunk_lean_sagittal": sagittal, "trunk_lean_frontal": frontal},
         metadata=metadata,
-        name=f"{exercise}/{group}_{index:02d}",
+        name=name,
     )
 
 
@@ -479,19 +689,27 @@ def _generate(
     sample_rate: float,
     roles: Sequence[str],
     errors: Sequence[str],
+    people: int,
 ) -> list[psmkit.Demonstration]:
-    therapist_baseline = float(np.random.default_rng([seed, len(EXERCISES)]).uniform(
-        *COMMON["tilt_baseline_rad"]))
+    bodies = [_person(seed, number) for number in range(people + 1)]
     demos = []
     for exercise in exercises:
-        for role in ROLES:
-            if role not in roles:
-                continue
-            groups: Sequence[str | None] = [e for e in ERROR_TYPES if e in errors] if role == "erroneous" else [None]
-            for error in groups:
-                for index in range(1, COUNTS[role] + 1):
-                    demos.append(_demonstration(exercise, role, error, index, seed, sample_rate,
-                                                therapist_baseline))
+        for person in bodies:
+            groups: list[tuple[str, str | None]] = []
+            if person.number == 0 and "therapist" in roles:
+                groups.append(("therapist", None))
+            if "correct" in roles:
+                groups.append(("correct", None))
+            if "erroneous" in roles:
+                groups += [("erroneous", e) for e in ERROR_TYPES if e in errors]
+            drafts = [_draft(exercise, person, role, error, index, seed, sample_rate)
+                      for role, error in groups for index in range(1, COUNTS[role] + 1)]
+            paths = [d.q for d in drafts]
+            if person.plane_deg != 0.0 and drafts:
+                # one rotation for all of the person's repetitions (the kinematics' per-call cost dominates)
+                ends = np.cumsum([len(p) for p in paths])[:-1]
+                paths = np.split(_rotate_plane(np.vstack(paths), person.plane_deg * _DEG), ends)
+            demos += [_finish(d, q) for d, q in zip(drafts, paths, strict=True)]
     return demos
 
 
@@ -523,6 +741,17 @@ def _check_subset(values: Any, valid: Sequence[str], what: str) -> list[str]:
     return chosen
 
 
+def _check_count(value: Any, what: str, high: int) -> int:
+    message = f"synthetic dataset: {what} must be an integer from 0 to {high}, got {value!r}"
+    try:
+        number = operator.index(value)
+    except TypeError:
+        raise ConfigError(message) from None
+    if isinstance(value, bool) or not 0 <= number <= high:
+        raise ConfigError(message)
+    return int(number)
+
+
 def _check_seed(seed: Any) -> int:
     try:
         value = operator.index(seed)
@@ -531,6 +760,10 @@ def _check_seed(seed: Any) -> int:
     if isinstance(seed, bool) or value < 0:
         raise ConfigError(f"synthetic dataset: seed must be a non-negative integer, got {seed!r}")
     return int(value)
+
+
+def _check_people(people: Any) -> int:
+    return _check_count(people, "people (how many besides the therapist)", MAX_PEOPLE)
 
 
 def _check_sample_rate(sample_rate: Any) -> float:
@@ -548,7 +781,33 @@ def _check_sample_rate(sample_rate: Any) -> float:
 
 
 # ------------------------------------------------------------------------------ public API
-def generate(exercise: str, seed: int = 0, sample_rate: float = 300.0) -> list[psmkit.Demonstration]:
+def profiles(seed: int = 0, people: int = PEOPLE) -> list[Person]:
+    """The profiles of the therapist and ``people`` others, as :func:`generate` uses them.
+
+    Parameters
+    ----------
+    seed : int
+        Non-negative seed.
+    people : int
+        How many people besides the therapist, 0 to :data:`MAX_PEOPLE`.
+
+    Returns
+    -------
+    list of Person
+        ``people + 1`` profiles, the therapist's (the identity) first.
+
+    Raises
+    ------
+    ConfigError
+        For a negative or non-integer seed or count.
+    """
+    seed, people = _check_seed(seed), _check_people(people)
+    return [_person(seed, number) for number in range(people + 1)]
+
+
+def generate(
+    exercise: str, seed: int = 0, sample_rate: float = 300.0, people: int = PEOPLE
+) -> list[psmkit.Demonstration]:
     """Every demonstration of one exercise (or ``"all"``): therapist, correct, erroneous.
 
     Parameters
@@ -559,21 +818,23 @@ def generate(exercise: str, seed: int = 0, sample_rate: float = 300.0) -> list[p
         Non-negative seed; the same seed gives identical arrays.
     sample_rate : float
         Sampling rate [Hz], 50 to 10000.
+    people : int
+        How many people besides the therapist, 0 to :data:`MAX_PEOPLE`.
 
     Returns
     -------
     list of Demonstration
-        31 per exercise, each with ``q`` of shape (T, 4) [rad] and the signal
-        ``trunk_tilt`` of shape (T,) [rad].
+        ``16 + 13 * people`` per exercise (94 by default), each with ``q`` of
+        shape (T, 4) [rad] and the signals :data:`SIGNALS` of shape (T,) [rad].
 
     Raises
     ------
     ConfigError
-        For an unknown exercise, a negative or non-integer seed or a sample
-        rate out of range.
+        For an unknown exercise, a negative or non-integer seed or number of
+        people, or a sample rate out of range.
     """
     return _generate(_check_exercise(exercise), _check_seed(seed), _check_sample_rate(sample_rate),
-                     ROLES, ERROR_TYPES)
+                     ROLES, ERROR_TYPES, _check_people(people))
 
 
 class SyntheticDataset(psmkit.DatasetSource):
@@ -591,6 +852,9 @@ class SyntheticDataset(psmkit.DatasetSource):
         Error types of the ``erroneous`` demonstrations, from :data:`ERROR_TYPES`.
     sample_rate : float
         Sampling rate [Hz], 50 to 10000.
+    people : int
+        How many people besides the therapist, 0 to :data:`MAX_PEOPLE`
+        (0: the therapist alone).
 
     Raises
     ------
@@ -607,12 +871,14 @@ class SyntheticDataset(psmkit.DatasetSource):
         roles: Sequence[str] = ROLES,
         errors: Sequence[str] = ERROR_TYPES,
         sample_rate: float = 300.0,
+        people: int = PEOPLE,
     ) -> None:
         self._exercises = _check_exercise(exercise)
         self._seed = _check_seed(seed)
         self._roles = _check_subset(roles, ROLES, "role(s)")
         self._errors = _check_subset(errors, ERROR_TYPES, "error type(s)")
         self._sample_rate = _check_sample_rate(sample_rate)
+        self._people = _check_people(people)
         if not self._roles or (self._roles == ["erroneous"] and not self._errors):
             raise ConfigError(
                 f"synthetic dataset: roles {self._roles} with errors {self._errors} select no "
@@ -624,11 +890,13 @@ class SyntheticDataset(psmkit.DatasetSource):
             roles=self._roles,
             errors=self._errors,
             sample_rate=self._sample_rate,
+            people=self._people,
         )
 
     def load(self) -> list[psmkit.Demonstration]:
-        """The selected demonstrations, in the order exercise, role, error type, index."""
-        return _generate(self._exercises, self._seed, self._sample_rate, self._roles, self._errors)
+        """The selected demonstrations, in the order exercise, person, role, error type, index."""
+        return _generate(self._exercises, self._seed, self._sample_rate, self._roles, self._errors,
+                         self._people)
 
 
 def register(registry: psmkit.Registry) -> None:
