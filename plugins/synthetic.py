@@ -1,45 +1,107 @@
-"""The built-in demonstration set ``synthetic``: four shoulder exercises with labelled errors.
+"""The built-in demonstration set ``synthetic``: a therapist and simulated people, with labelled errors.
 
 A stand-in for the reference study (a therapist's shoulder press, lateral
-raise, forward raise and scaption) that needs no download: each
-demonstration is generated from a short table of poses, durations and
-variations (:data:`EXERCISE_SPECS`, :data:`ROLE_VARIATION`,
-:data:`ERROR_SPECS`), deterministically from a seed, in a few milliseconds::
+raise, forward raise and scaption) that needs no download, and that has
+several people in it, so that grading can be tested across people: each
+demonstration is generated from short tables of poses, durations, profiles
+and variations (:data:`EXERCISE_SPECS`, :data:`PROFILE_SPECS`,
+:data:`REPETITION_VARIATION`, :data:`ERROR_SPECS`), deterministically from a
+seed, in about 0.1 s per exercise::
 
     demos = psmkit.load_dataset("synthetic", exercise="scaption", seed=0)
-    training = psmkit.training_set(demos)            # the 3 therapist demonstrations
+    training = psmkit.training_set(demos)            # the therapist's 3 training demonstrations
+    person = [d for d in demos if d.metadata["subject"] == "person_03"]
 
 Contents
 --------
-Per exercise (and per seed) there are 31 demonstrations:
+The therapist and ``people`` other people (option ``people``: default 6, 0
+to 99; 0 gives the therapist alone), each with 7 ``correct`` executions and
+6 ``erroneous`` ones (one per error type below); the therapist also has the
+3 ``therapist`` demonstrations that train. Per exercise (and seed) that is
+``3 + 13 (people + 1)`` demonstrations, 94 by default.
 
-- 3 ``therapist`` demonstrations (the training set),
-- 10 ``correct`` patient demonstrations,
-- 3 ``erroneous`` patient demonstrations for each of the 6 error types below.
+Names are ``<exercise>/therapist_<NN>`` for the training demonstrations and
+``<exercise>/<subject>/<group>_<NN>`` for the others, ``group`` being
+``correct`` or ``erroneous_<error>`` (``lateral_raise/therapist_01``,
+``lateral_raise/therapist/correct_02``,
+``lateral_raise/person_03/erroneous_trunk_lean_01``), ``NN`` counting from
+01 within its group. They are listed by exercise, person (the therapist
+first), group (training, correct, then the errors in :data:`ERROR_TYPES`
+order) and ``NN``. ``Demonstration.label`` is the role (``therapist``,
+``correct``, ``erroneous``), so the therapist's own correct and erroneous
+executions are graded like anyone's.
 
-Names are ``<exercise>/<role>_<NN>`` and ``<exercise>/erroneous_<error>_<NN>``
-(``lateral_raise/therapist_01``, ``lateral_raise/erroneous_trunk_lean_02``),
-``NN`` counting from 01 within its group. ``Demonstration.label`` is the
-role. ``metadata`` holds ``exercise``, ``role``, ``error`` (None or the error
+``metadata`` holds ``exercise``, ``role``, ``error`` (None or the error
 type), ``error_magnitude`` (0.0 without an error; unit in ``error_unit``:
-``"rad"`` for angles, ``"fraction"`` for ratios), ``index`` (the ``NN``),
-``seed``, ``subject`` (``therapist`` or ``patient``), ``duration_s`` and,
-per error, ``error_joints`` (the joints it was injected into) and
-``jerky_kind``.
+``"rad"`` for angles, ``"fraction"`` for ratios), ``error_joints`` (the
+joints it was injected into; none for ``jerky``), ``jerky_kind`` (``jerky``
+only), ``index`` (the ``NN``), ``seed``, ``subject`` (``therapist``,
+``person_01``, ...), ``duration_s``, ``trunk_tilt_baseline`` (this
+repetition's resting tilt [rad]) and the person's profile:
+``person_plane_deg``, ``person_tempo``, ``person_range``,
+``person_offsets_deg`` (joint name -> deg) and ``person_trunk_baseline_rad``
+(``sagittal``, ``frontal``). :func:`profiles` gives the profiles without
+generating anything.
 
 Each demonstration is the concentric phase of one repetition, from onset
 to the peak of the main motion, cropped like a real recording where the
 speed first and last exceeds 1-4 % of its peak (so it starts and ends near,
-not exactly at, rest). Joints, in this order and in radians, follow the arm
+not exactly at, rest). Joints, in this order and in radians, follow the
 arm joint convention (docs/data.md): ``shoulder_abduction``,
 ``shoulder_flexion``, ``shoulder_int_rotation`` (internal +),
 ``elbow_flexion`` (0 = straight). Samples are uniform at ``sample_rate``
-(300 Hz by default), from t = 0.
+(300 Hz by default), from t = 0. Signals: :data:`SIGNALS` (see Trunk).
+
+People (see :data:`PROFILE_SPECS`)
+----------------------------------
+A person is one body, the same in every exercise: a profile relative to the
+therapist's, whose poses the exercise table lists (the therapist's profile
+is the identity). Draws are normal, clipped at two standard deviations (the
+bounds below), each person's from its own random stream ``(seed, person)``,
+so that changing ``people`` changes no one else:
+
+=======================  ==========================  ===========================================
+profile                  distribution                what it does
+=======================  ==========================  ===========================================
+``person_plane_deg``     0 +- 7 deg (+-14 deg)       rotates the arm's whole path about the
+                                                     thorax's vertical axis, + towards forward
+                                                     (towards the midline in the forward raise)
+``person_tempo``         1 +- 0.15 (0.7-1.3)         factor on every duration (> 1: slower)
+``person_range``         1 +- 0.05 (0.9-1.1)         factor on the shoulder's range of motion
+``person_offsets_deg``   abduction 0 +- 5 (+-10),    constant offsets of the measured angles,
+                         humeral rotation 0 +- 5     as skin markers give (a straight elbow reads
+                         (+-10), elbow +4 +- 5       8-36 deg, a hanging arm 4-36 deg abduction
+                         (-6 to +14), flexion none   on real recordings); the plane stands in
+                                                     for a flexion offset
+``person_trunk_          magnitude 0.02-0.06 rad,    the trunk's resting lean (see Trunk)
+baseline_rad``           direction uniform
+=======================  ==========================  ===========================================
+
+The plane's rotation goes through :func:`psmkit.kinematics.arm_vectors` and
+:func:`~psmkit.kinematics.angles_from_vectors`, so the angles stay those of
+a rotated arm: the elbow angle is unchanged, a hanging arm's humeral
+rotation changes by about the plane's angle, and near the top of the
+forward raise, where abduction is sensitive (about 1/cos(flexion)) to the
+plane, a plane of +-14 deg moves the top's abduction by 32-37 deg (from the
+therapist's 8 deg to -29 or +40 deg) and the person's repetitions vary
+there by up to 5 deg in abduction. The range
+factor leaves the elbow's extension in the press alone (an elbow cannot
+extend past straight). Shoulder flexion is softly capped above 1.33 rad
+towards 1.39 rad (a C2 bend; only forward raises of people with a range
+above about 1.03 reach it), so that every pose stays in the convention's
+regular region: |flexion| < pi/2 - 0.15, elbow in (0, pi) (above 0.03 rad
+over seeds 0-59).
+
+At seed 0 the six people happen to lie close to the therapist in plane
+(-2.6 to +4.7 deg), less so in tempo (0.70-1.24), range (0.96-1.05) and
+offsets (abduction -4.6 to +4.5, rotation -8.2 to +3.2, elbow -1.5 to +7.2
+deg).
 
 Exercises (nominal poses [rad] of the therapist; abduction, flexion, rotation, elbow)
 -------------------------------------------------------------------------------------
-The durations are those of the whole movement; cropping near rest leaves
-about 90 % of it (therapist, seed 0: press 1.30-1.40 s, lateral and forward
+The durations are those of the therapist's whole movement (times the
+person's tempo); cropping near rest leaves about 90 % of it (therapist's
+training demonstrations, seed 0: press 1.30-1.40 s, lateral and forward
 raise 0.97-1.02 s, scaption 1.09-1.12 s).
 
 ``shoulder_press``  1.5 s. Start with the upper arm abducted to about
@@ -51,9 +113,9 @@ raise 0.97-1.02 s, scaption 1.09-1.12 s).
     abduction 0.20 -> 1.55, flexion about 0.1, elbow nearly straight
     (0.22 -> 0.18), rotation 0.10 -> 0.02.
 ``forward_raise``  1.1 s. Arm raised forward in the sagittal plane,
-    flexion 0.08 -> 1.26 (well below the convention's singularity at
-    flexion = pi/2; every demonstration stays below pi/2 - 0.15), abduction
-    about 0.1, elbow nearly straight, rotation 0.10 -> 0.20.
+    flexion 0.08 -> 1.26 (below the convention's singularity at
+    flexion = pi/2), abduction about 0.1, elbow nearly straight, rotation
+    0.10 -> 0.20.
 ``scaption``  1.2 s. Arm raised in the scapular plane, about 35 deg forward
     of the frontal plane, to about 85 deg of elevation: abduction
     0.18 -> 1.45 and flexion 0.10 -> 0.62 both grow (flexion early, as
@@ -64,82 +126,105 @@ Each joint moves from start to peak along a smooth path ``start + w(s)
 with a per-joint bend ``w(s) = s + b s (1 - s)`` and a small mid-movement
 excursion (humeral rotation and elbow change a little in every exercise).
 Progress follows a minimum-jerk profile in time (a smooth bell-shaped
-speed), slightly skewed towards an early peak. The peak phase speed (along
-the therapist demonstrations' first principal axis) is 2.1-2.6 rad/s in
-every exercise, above the reference study's velocity limit of sqrt(2) rad/s,
-which therefore binds when the robot reproduces any of them.
+speed), slightly skewed towards an early peak. The therapist's peak phase
+speed (along the training demonstrations' first principal axis) is
+2.1-2.6 rad/s in every exercise, above the reference study's velocity limit
+of sqrt(2) rad/s, which therefore binds when the robot reproduces any of
+them; a slower person's is lower.
 
-Natural variation (per repetition; see :data:`ROLE_VARIATION`)
--------------------------------------------------------------
-Amplitude (a few %), duration (3-5 %, at most 10 %), start and end posture
-(about 1 deg), the timing of the speed peak, a smooth low-frequency path
-deviation (two sine modes across the movement direction, 1-2.5 deg) and a
-small natural trunk lean (half-normal, 0.5-1.5 deg). Correct patients vary about twice as much
-as the therapist. Random draws are normal, clipped at two standard
-deviations so the set's extremes stay bounded. Gaussian sensor noise of
-0.003 rad per sample is added to every joint. Every demonstration has its
-own random stream, derived from ``(seed, exercise, role, error, index)``,
-so that selecting roles or errors does not change the others.
+Order of generation: the therapist's path with the person's range and
+tempo and the repetition's variation; the person's plane of elevation; the
+person's offsets; the injected joint error (in the measured angles, so its
+size does not depend on the person); the flexion cap; sensor noise.
 
-Trunk tilt
-----------
-``signals["trunk_tilt"]`` [rad] is the thorax's tilt from vertical: a
-person-specific baseline (0.02-0.06 rad; one for the therapist, one per
-patient demonstration), the natural lean growing with the movement, postural
-sway (two slow sines, 0.2-1 Hz, 2-4 mrad each) and 1.5 mrad of sensor noise.
-The lean and the baseline are taken to share a direction, so their
-magnitudes add.
+Variation within a person (see :data:`REPETITION_VARIATION`)
+------------------------------------------------------------
+Every person repeats an exercise with the therapist's kind of variation:
+amplitude (1.5 %), duration (3 %), start and end posture (0.6 deg per
+joint), the timing of the speed peak, a smooth low-frequency path deviation
+(two sine modes across the movement direction, 1 and 0.5 deg) and a small
+natural trunk lean (half-normal, 0.5 deg); standard deviations, clipped at
+two. Gaussian sensor noise of 0.003 rad per sample is added to every joint.
+The differences between people come from their profiles. Every
+demonstration has its own random stream, derived from ``(seed, exercise,
+person, group, index)``, so that selecting roles, errors or people does not
+change the others; the therapist's training demonstrations keep the streams
+of the earlier one-person set and are identical to its.
+
+Trunk
+-----
+``signals["trunk_lean_sagittal"]`` [rad, + forward] and
+``signals["trunk_lean_frontal"]`` [rad, + away from the moving arm] are the
+thorax's lean from vertical, as the projected angles of its up axis ``u``
+on the sagittal and frontal planes (``u`` along ``(tan sagittal, -tan
+frontal, 1)`` on forward, towards the moving arm, up);
+``signals["trunk_tilt"]`` [rad] is its magnitude, the tilt of ``u`` from
+vertical, ``atan(hypot(tan sagittal, tan frontal))``. Each component is the
+person's resting lean (the profile's baseline, 2 mrad per repetition), the
+natural lean growing with the movement in the exercise's lean direction
+(see ``trunk_lean`` below), postural sway (two slow sines, 0.2-1 Hz,
+2-4 mrad each) and 1.5 mrad of sensor noise. As the baseline may point
+anywhere, a lean changes the tilt's magnitude by less than itself, down to
+the lean less twice the baseline.
 
 Errors (erroneous demonstrations; see :data:`ERROR_SPECS`)
 -----------------------------------------------------------
-Magnitudes are drawn stratified over the range (one third of the range per
-repetition), on top of a correct patient's natural variation. Measured
-against the mean of the therapist demonstrations, as the tests do, they
-show as:
+One per person and error type, on top of that person's normal movement.
+Magnitudes are spread over the people: person ``k`` (the therapist is 0)
+sits at ``frac(u + 0.618 k)`` of the range, a golden-ratio sequence from a
+start ``u`` drawn per seed and error type (for ``jerky`` per kind), so any
+number of people covers the range evenly, adding people changes no one's
+magnitude, and a person is as severe in every exercise. Measured against
+the mean of the same person's correct executions (seeds 0-9), they show as:
 
-=============  =====================================  ==========================
-error          visible as                             characteristic
-=============  =====================================  ==========================
-reduced_range  phase range 15-35 % short              range of motion, position
-trunk_lean     trunk-tilt change of 10-25 deg         trunk tilt
-path_drift     drift of 10-20 deg in a still joint    direction, position
-bent_elbow     elbow 20-40 deg more bent at the end   elbow position
-jerky          two or more speed peaks, same path     effort, kinetic energy
-wrong_start    start 10-20 deg off in some joint      start posture
-=============  =====================================  ==========================
+=============  ===============================================  ==========================
+error          visible as                                       characteristic
+=============  ===============================================  ==========================
+reduced_range  range of elevation 17-32 % short                 range of motion, position
+trunk_lean     lean change of 12-22 deg in its direction;       trunk tilt
+               the tilt's magnitude changes 6-21 deg
+path_drift     drift of 10-20 deg in a still joint              direction, position
+bent_elbow     elbow 25-37 deg more bent at the end             elbow position
+jerky          two or more speed peaks, same path               effort, kinetic energy
+wrong_start    start 13-17 deg off in some joint                start posture
+=============  ===============================================  ==========================
 
 ``reduced_range``  The whole movement, from its start, scaled to
-    ``1 - r`` of the prescribed range, r in [0.20, 0.30] (fraction; this
-    replaces the natural amplitude variation): the patient stops 20-30 %
-    short. Revealed by range of motion and the final position. (In the
-    press the elbow, part of the main motion, then stays bent too.)
+    ``1 - r`` of the person's range, r in [0.20, 0.30] (fraction; this
+    replaces the amplitude variation): the person stops 20-30 % short.
+    Revealed by range of motion and the final position. (In the press the
+    elbow, part of the main motion, then stays bent too.)
 ``trunk_lean``  The trunk leans by 12-22 deg (rad in metadata), growing
-    with the movement: a side bend away from the arm in the lateral raise
-    and scaption, a backward lean in the forward raise and the shoulder
-    press. As the lean does part of the lift, the arm's main joint stops
-    short by 30 % of the lean angle. Revealed by the trunk tilt (as a change
-    from the start); thorax-relative arm angles barely show it.
+    with the movement: a side bend away from the arm
+    (``trunk_lean_frontal`` +) in the lateral raise and scaption, a
+    backward lean (``trunk_lean_sagittal`` -) in the forward raise and the
+    shoulder press. As the lean does part of the lift, the arm's main joint
+    stops short by 30 % of the lean angle. Revealed by the trunk signals
+    (as a change from the start); thorax-relative arm angles barely show
+    it.
 ``path_drift``  Compensation through a joint that should stay: the arm
     drifts by 14-16 deg (rad), growing as ``s**2`` (mostly in the second
     half): forward (flexion +) in the lateral raise and the shoulder press,
     sideways (abduction +) in the forward raise, back towards the frontal
     plane (flexion -) in scaption. Revealed by direction (and position) of
     the lateral coordinates. Near the top of the forward raise an abduction
-    angle moves the arm sideways only about cos(flexion) as much.
+    angle moves the arm sideways only about cos(flexion) as much, and a
+    person's own repetitions vary there by up to 5 deg (see People).
 ``bent_elbow``  The elbow held 27-33 deg (rad) more bent: throughout the
     raises, and as a lockout that falls short (growing with the movement)
     in the shoulder press. Revealed by the elbow's position.
-``jerky``  A hesitant or jerky speed profile along the normal path:
-    repetitions 01 and 03 hesitate mid-movement (the speed drops by
-    65-85 % of the smooth profile for about 0.2 s around 42-55 % of the
-    movement time, which takes longer); repetition 02 has a superimposed
-    4-6 Hz speed oscillation of 35-50 %. ``error_magnitude`` is that
-    fraction (0.35-0.85).
-    Revealed by effort and kinetic energy (speed); position stays normal.
+``jerky``  A hesitant or jerky speed profile along the normal path: the
+    therapist and the even-numbered people hesitate mid-movement (the speed
+    drops by 65-85 % of the smooth profile for about 0.2 s around 42-55 % of
+    the movement time, which takes longer); the odd-numbered people have a
+    superimposed 4-6 Hz speed oscillation of 35-50 %. ``error_magnitude`` is
+    that fraction (0.35-0.85). Revealed by effort and kinetic energy
+    (speed); position stays normal.
 ``wrong_start``  A different start posture, 14-16 deg (rad) off in one
-    joint (repetitions 01 and 02) or two (03), converging smoothly to the
-    normal path by mid-movement. Revealed by the start posture (position
-    over the first segments).
+    joint (person ``k`` with ``k mod 3`` = 0 or 1: the exercise's first or
+    second candidate) or two (``k mod 3`` = 2: the first and third),
+    converging smoothly to the normal path by mid-movement. Revealed by the
+    start posture (position over the first segments).
 """
 
 from __future__ import annotations
@@ -514,7 +599,7 @@ def _soft_cap(x: np.ndarray, knee: float, limit: float) -> np.ndarray:
 
 @dataclass
 class _Draft:
-    """A demonstration before the person's body is applied: the path in the therapist's frame."""
+    """A demonstration before the person's body and the joint errors: its path in the therapist's frame."""
 
     exercise: str
     person: Person
@@ -525,6 +610,7 @@ class _Draft:
     rng: np.random.Generator
     t: np.ndarray
     s: np.ndarray
+    w: np.ndarray
     q: np.ndarray
     magnitude: float
     error_joints: list[str]
@@ -540,7 +626,7 @@ def _draft(
     seed: int,
     sample_rate: float,
 ) -> _Draft:
-    """One demonstration's timing, path and joint errors, from its own random stream."""
+    """One demonstration's timing and natural path, from its own random stream."""
     spec = EXERCISE_SPECS[exercise]
     variation = REPETITION_VARIATION
     ex = EXERCISES.index(exercise)
@@ -598,7 +684,20 @@ def _draft(
          + np.sin(np.pi * s)[:, None] * np.asarray(spec["bump"])
          + np.sin(np.pi * s)[:, None] * modes[0] + np.sin(2.0 * np.pi * s)[:, None] * modes[1])
 
-    # the injected error in the joints
+    return _Draft(exercise, person, role, error, index, seed, rng, t, s, w, q, float(magnitude), error_joints,
+                  jerky_kind)
+
+
+def _inject(q: np.ndarray, draft: _Draft) -> list[str]:
+    """Add the draft's joint error (drift, bent elbow, wrong start) to ``q`` in place; the joints it names.
+
+    On top of the person's body, in the measured angles, so that its size does
+    not depend on the person's plane of elevation.
+    """
+    spec = EXERCISE_SPECS[draft.exercise]
+    joint = {name: k for k, name in enumerate(JOINT_NAMES)}
+    error, magnitude, s, w = draft.error, draft.magnitude, draft.s, draft.w
+    error_joints = draft.error_joints
     if error == "path_drift":
         name, sign = spec["drift"]
         q[:, joint[name]] += sign * magnitude * s**2
@@ -609,16 +708,14 @@ def _draft(
         error_joints = ["elbow_flexion"]
     elif error == "wrong_start":
         candidates = spec["wrong_start"]
-        k = person.number % 3
+        k = draft.person.number % 3
         chosen = [candidates[0], candidates[2]] if k == 2 else [candidates[k]]
         x = np.clip(s / ERROR_SPECS["wrong_start"]["converged_at"], 0.0, 1.0)
         remaining = 1.0 - x**2 * (3.0 - 2.0 * x)
         for name, sign in chosen:
             q[:, joint[name]] += sign * magnitude * remaining
         error_joints = [name for name, _ in chosen]
-
-    return _Draft(exercise, person, role, error, index, seed, rng, t, s, q, float(magnitude), error_joints,
-                  jerky_kind)
+    return error_joints
 
 
 def _finish(draft: _Draft, q: np.ndarray) -> psmkit.Demonstration:
@@ -631,6 +728,7 @@ def _finish(draft: _Draft, q: np.ndarray) -> psmkit.Demonstration:
     spec = EXERCISE_SPECS[exercise]
     variation = REPETITION_VARIATION
     q = q + np.asarray(person.offsets_deg) * _DEG
+    error_joints = _inject(q, draft)
     q[:, 1] = _soft_cap(q[:, 1], *COMMON["flexion_cap_rad"])
     q += rng.normal(0.0, COMMON["noise_rad"], q.shape)
 
@@ -661,7 +759,7 @@ def _finish(draft: _Draft, q: np.ndarray) -> psmkit.Demonstration:
         "error": error,
         "error_magnitude": float(magnitude),
         "error_unit": None if error is None else ERROR_SPECS[error]["unit"],
-        "error_joints": draft.error_joints,
+        "error_joints": error_joints,
         "index": index,
         "seed": draft.seed,
         "subject": person.subject,
