@@ -71,18 +71,18 @@ def test_messages_on_known_errors(lateral_raise):
     """Measured on the built-in lateral raise: the joint, the size and the part of the movement."""
     trained, demos = lateral_raise
     evaluator = trained.evaluator
-    lean = demos["lateral_raise/erroneous_trunk_lean_01"]
+    lean = demos["lateral_raise/therapist/erroneous_trunk_lean_01"]
     first = evaluator.score(lean).feedback[0]
     assert first.startswith("trunk tilted") and "more than the therapist" in first
     assert _degrees(first) == pytest.approx(math.degrees(lean.metadata["error_magnitude"]), abs=2.0)
-    drift = demos["lateral_raise/erroneous_path_drift_01"]
+    drift = demos["lateral_raise/therapist/erroneous_path_drift_01"]
     first = evaluator.score(drift).feedback[0]
     assert "shoulder_flexion" in first and "from 60% of the movement" in first
-    start = demos["lateral_raise/erroneous_wrong_start_02"]
+    start = demos["lateral_raise/person_01/erroneous_wrong_start_01"]
     first = evaluator.score(start).feedback[0]
     assert first.startswith("start posture: elbow_flexion")
     assert _degrees(first) == pytest.approx(math.degrees(start.metadata["error_magnitude"]), abs=2.0)
-    elbow = demos["lateral_raise/erroneous_bent_elbow_02"]
+    elbow = demos["lateral_raise/therapist/erroneous_bent_elbow_01"]
     assert "position of elbow_flexion off by" in " ".join(evaluator.score(elbow).feedback)
 
 
