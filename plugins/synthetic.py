@@ -84,13 +84,12 @@ rotation changes by about the plane's angle, and near the top of the
 forward raise, where abduction is sensitive (about 1/cos(flexion)) to the
 plane, a plane of +-14 deg moves the top's abduction by 32-37 deg (from the
 therapist's 8 deg to -29 or +40 deg) and the person's repetitions vary
-there by up to 5 deg in abduction. The range
-factor leaves the elbow's extension in the press alone (an elbow cannot
-extend past straight). Shoulder flexion is softly capped above 1.33 rad
-towards 1.39 rad (a C2 bend; only forward raises of people with a range
-above about 1.03 reach it), so that every pose stays in the convention's
-regular region: |flexion| < pi/2 - 0.15, elbow in (0, pi) (above 0.03 rad
-over seeds 0-59).
+there by up to 5 deg in abduction. The range factor leaves the elbow's
+extension in the press alone (an elbow cannot extend past straight).
+Shoulder flexion is softly capped above 1.33 rad towards 1.39 rad (a C2
+bend; only forward raises of people with a range above about 1.03 reach
+it), so that every pose stays in the convention's regular region:
+|flexion| < pi/2 - 0.15, elbow in (0, pi) (above 0.03 rad over seeds 0-59).
 
 At seed 0 the six people happen to lie close to the therapist in plane
 (-2.6 to +4.7 deg), less so in tempo (0.70-1.24), range (0.96-1.05) and
@@ -945,7 +944,8 @@ class SyntheticDataset(psmkit.DatasetSource):
     seed : int
         Non-negative seed of the generator.
     roles : sequence of str (or one str)
-        Roles to include, from :data:`ROLES`.
+        Roles to include, from :data:`ROLES` (``correct`` and ``erroneous``
+        include the therapist's own executions).
     errors : sequence of str (or one str)
         Error types of the ``erroneous`` demonstrations, from :data:`ERROR_TYPES`.
     sample_rate : float
