@@ -84,6 +84,9 @@ __all__ = [
     "StartAngles",
     "ElbowFlexion",
     "Rhythm",
+    "Smoothness",
+    "PlaneDrift",
+    "spectral_arc_length",
     "register",
 ]
 
@@ -481,8 +484,90 @@ class Rhythm(AnatomicalFamily):
         return f"moved {'more slowly' if own > desired else 'faster'} than the therapist's rhythm {{part}} (a hesitation or a jerk)"
 
 
+def spectral_arc_length(speed: np.ndarray, rate: float, padding: int = 4, cutoff: float = 10.0, threshold: float = 0.05) -> float:
+    """SPARC, the spectral arc length of a speed profile (Balasubramanian et al., J NeuroEng Rehabil 2015).
+
+    The (negative) length of the normalised magnitude spectrum of ``speed`` (shape
+    (T,), any unit) sampled at ``rate`` [Hz], up to ``cutoff`` [Hz] and where the
+    spectrum is above ``threshold``: about -1.4 for one smooth bell-shaped stroke,
+    more negative for hesitations, jerks and several strokes; independent of the
+    movement's amplitude and duration.
+    """
+    speed = np.asarray(speed, dtype=float)
+    if speed.size < 4 or not np.any(speed > 0):
+        return 0.0
+    n = int(2 ** (math.ceil(math.log2(speed.size)) + padding))
+    frequency = np.arange(n) * rate / n
+    magnitude = np.abs(np.fft.fft(speed, n))
+    magnitude = magnitude / magnitude.max()
+    keep = frequency <= cutoff
+    frequency, magnitude = frequency[keep], magnitude[keep]
+    above = np.flatnonzero(magnitude >= threshold)
+    frequency, magnitude = frequency[above[0] : above[-1] + 1], magnitude[above[0] : above[-1] + 1]
+    if frequency.size < 2:
+        return 0.0
+    span = frequency[-1] - frequency[0]
+    return -float(np.sum(np.sqrt((np.diff(frequency) / span) ** 2 + np.diff(magnitude) ** 2)))
+
+
+class Smoothness(_ScalarFamily):
+    """How smooth the movement is: the spectral arc length of the main angle's speed, judged one-sided
+    (less smooth than the reference: a hesitation, a jerk, several strokes). Free of amplitude and tempo."""
+
+    name = "smoothness"
+    group = "smoothness"
+    tolerance = 0.10
+    unit = "sparc"
+
+    def value(self, basis, space, demo):
+        angle = main_angle(demo.q_smooth, self._main_motion(space))
+        if demo.t.size < 4:
+            return 0.0
+        rate = 1.0 / float(np.median(np.diff(demo.t)))
+        return spectral_arc_length(np.abs(np.gradient(angle, demo.t)), rate)
+
+    def deviation(self, basis, space, demo, x, values, desired):
+        return max(desired - values, 0.0)
+
+    def feedback_text(self, basis, own, desired, demo=None):
+        return "moved less smoothly than the therapist (a hesitation or a jerk)"
+
+
+class PlaneDrift(AnatomicalFamily):
+    """How the plane of elevation drifts during the movement: the plane's change from where the arm
+    first reaches 45 degrees of elevation, weighted by how high the arm is. A person's own plane is
+    constant and cancels; a compensation that grows during the movement does not."""
+
+    name = "plane_drift"
+    group = "plane_drift"
+    tolerance = 10.0 * _DEG
+    #: The elevation [rad] from which the plane is defined well enough to anchor the drift.
+    ANCHOR_ELEVATION: ClassVar[float] = 45.0 * _DEG
+
+    def applies_to(self, motion):
+        return motion == "elevation"
+
+    def series(self, demo, characteristic):
+        angles = _angles(demo)
+        if characteristic == "elevation":
+            return angles["elevation"]
+        high = np.flatnonzero(angles["elevation"] >= self.ANCHOR_ELEVATION)
+        if high.size == 0:
+            return np.zeros(angles["plane"].shape)
+        return np.where(np.arange(angles["plane"].size) >= high[0], angles["plane"] - angles["plane"][high[0]], 0.0)
+
+    def deviation(self, basis, space, demo, x, values, desired):
+        elevation = self.values(psmkit.Basis("", "", "elevation", 0), space, demo, x)
+        return (values - desired) * plane_weight(elevation)
+
+    def feedback_text(self, basis, own, desired, demo=None):
+        amount = own - desired
+        return (f"drifted {_degrees(amount):.0f} degrees {'forward' if amount > 0 else 'back'} "
+                f"during the movement {{part}}")
+
+
 def register(registry: Any) -> None:
     """Register the anatomical families."""
     for family in (AnatomicalRange, TrunkLean, LeanPeak, PlaneOfElevation, ElbowChange, ElevationHold, AxialChange,
-                   Tempo, StartAngles, ElbowFlexion, Rhythm):
+                   Tempo, StartAngles, ElbowFlexion, Rhythm, Smoothness, PlaneDrift):
         registry.add_objective(family)

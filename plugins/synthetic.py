@@ -201,14 +201,13 @@ wrong_start    start 13-17 deg off in some joint                start posture
     stops short by 30 % of the lean angle. Revealed by the trunk signals
     (as a change from the start); thorax-relative arm angles barely show
     it.
-``path_drift``  Compensation through a joint that should stay: the arm
-    drifts by 14-16 deg (rad), growing as ``s**2`` (mostly in the second
-    half): forward (flexion +) in the lateral raise and the shoulder press,
-    sideways (abduction +) in the forward raise, back towards the frontal
-    plane (flexion -) in scaption. Revealed by direction (and position) of
-    the lateral coordinates. Near the top of the forward raise an abduction
-    angle moves the arm sideways only about cos(flexion) as much, and a
-    person's own repetitions vary there by up to 5 deg (see People).
+``path_drift``  Compensation that turns the arm out of its plane: the plane
+    of elevation drifts by 14-16 deg (rad), growing as ``s**2`` (mostly in
+    the second half): forward in the lateral raise and the shoulder press,
+    sideways towards the frontal plane in the forward raise and in scaption.
+    It is a rotation of the arm about the thorax's vertical axis, so the
+    drift is the same anatomically in every exercise (as joint angles it
+    shows in abduction and flexion). Revealed by the plane's drift.
 ``bent_elbow``  The elbow held 27-33 deg (rad) more bent: throughout the
     raises, and as a lockout that falls short (growing with the movement)
     in the shoulder press. Revealed by the elbow's position.
@@ -574,12 +573,17 @@ def _stratum(seed: int, error: str, person: Person) -> float:
     return float((start + k * _GOLDEN) % 1.0)
 
 
-def _rotate_plane(q: np.ndarray, plane: float) -> np.ndarray:
-    """``q`` with the arm rotated by ``plane`` [rad] about the thorax's vertical axis (L towards f)."""
+def _rotate_plane(q: np.ndarray, plane: float | np.ndarray) -> np.ndarray:
+    """``q`` with the arm rotated by ``plane`` [rad] (a number, or one per sample) about the thorax's
+    vertical axis (L towards f)."""
     d, w = arm_vectors(q)
-    c, s = math.cos(plane), math.sin(plane)
-    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # on (f, L, u) components
-    rotated = angles_from_vectors(d @ rotation, w @ rotation, unwrap=False)
+    angle = np.broadcast_to(np.asarray(plane, dtype=float), (q.shape[0],))
+    c, s = np.cos(angle), np.sin(angle)
+    rotation = np.zeros((q.shape[0], 3, 3))  # on (f, L, u) components, applied as row vectors
+    rotation[:, 0, 0], rotation[:, 0, 1], rotation[:, 1, 0], rotation[:, 1, 1], rotation[:, 2, 2] = c, -s, s, c, 1.0
+    rotated = angles_from_vectors(
+        np.einsum("ti,tij->tj", d, rotation), np.einsum("ti,tij->tj", w, rotation), unwrap=False
+    )
     # the branch of q1 and q3 nearest q's (a rotation by a few degrees moves them by less than pi)
     rotated[:, [0, 2]] += 2.0 * np.pi * np.round((q[:, [0, 2]] - rotated[:, [0, 2]]) / (2.0 * np.pi))
     return rotated
@@ -698,9 +702,11 @@ def _inject(q: np.ndarray, draft: _Draft) -> list[str]:
     error, magnitude, s, w = draft.error, draft.magnitude, draft.s, draft.w
     error_joints = draft.error_joints
     if error == "path_drift":
+        # a drift of the plane of elevation (what the arm does, whatever the joint angles near the top)
         name, sign = spec["drift"]
-        q[:, joint[name]] += sign * magnitude * s**2
-        error_joints = [name]
+        towards_forward = sign if name == "shoulder_flexion" else -sign
+        q[:] = _rotate_plane(q, towards_forward * magnitude * s**2)
+        error_joints = ["shoulder_abduction", "shoulder_flexion"]
     elif error == "bent_elbow":
         elbow = joint["elbow_flexion"]
         q[:, elbow] += magnitude * (w[:, elbow] if spec["bent_elbow"] == "growing" else 1.0)

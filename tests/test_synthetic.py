@@ -244,7 +244,9 @@ def test_speed_is_one_smooth_bell_and_the_phase_goes_forward(sets, exercise):
             x, few = d.q @ axis, d.n_samples // 20
             assert abs(x[few] - x[0]) < 0.03 * np.ptp(x) and abs(x[-1] - x[-1 - few]) < 0.03 * np.ptp(x)
         for d in correct + list(erroneous.values()):
-            assert np.mean(d.qd @ axis <= 0.0) < 0.07, d.name  # only near rest at the ends
+            # only near rest at the ends (a plane drift turns the arm off the correct axis a little more)
+            limit = 0.1 if d.metadata["error"] == "path_drift" else 0.07
+            assert np.mean(d.qd @ axis <= 0.0) < limit, d.name
 
 
 @pytest.mark.parametrize("exercise", EXERCISES)
@@ -388,27 +390,29 @@ def test_trunk_lean_shows_in_its_direction_and_in_the_trunk_tilt(sets, exercise)
 
 
 @pytest.mark.parametrize("exercise", EXERCISES)
-def test_path_drift_moves_the_joint_that_should_stay(sets, exercise):
+def test_path_drift_turns_the_plane_of_elevation(sets, exercise):
+    """The plane drifts by the documented magnitude towards the documented side, growing with the movement."""
+    from psmkit.anatomy import humerothoracic
+
     name, sign = EXERCISE_SPECS[exercise]["drift"]
-    j = JOINT_NAMES.index(name)
-    # progress measured along the main joint, which the drift leaves alone
-    axis = np.eye(4)[JOINT_NAMES.index(EXERCISE_SPECS[exercise]["main_joint"])]
+    towards_forward = sign if name == "shoulder_flexion" else -sign
+
+    def plane(d):  # the plane where the arm is high enough for it to be defined
+        angles = humerothoracic(d.q_smooth)
+        return angles["plane"], angles["elevation"]
+
     for correct, erroneous in _people(sets[exercise]).values():
-        reference = _mean(correct, lambda d: _end(d)[j] - _start(d)[j])
-        path = _mean(correct, lambda d: _path(d, axis))
         d = erroneous["path_drift"]
-        drift = sign * (_end(d)[j] - _start(d)[j] - reference) / DEG
+        own, elevation = plane(d)
+        reference = _mean(correct, lambda c: plane(c)[0][-1])
+        drift = towards_forward * (own[-1] - reference) / DEG
         assert 10.0 <= drift <= 20.0, (d.name, drift)
-        assert d.metadata["error_joints"] == [name]
-        # growing along the movement: most of it comes after the first third
-        deviation = sign * ((_path(d, axis) - _path(d, axis)[0]) - (path - path[0]))[:, j] / DEG
-        third = len(deviation) // 3
-        assert deviation[:third].mean() < min(0.4 * drift, deviation[-third:].mean()), d.name
-        # near the top of the forward raise abduction is sensitive (about 1/cos(flexion)) to a plane
-        # that differs from the sagittal: a person's repetitions vary there by up to 5 deg
-        spread = 6.0 if exercise == "forward_raise" else 3.0
-        for d in correct:
-            assert abs(_end(d)[j] - _start(d)[j] - reference) / DEG < spread, d.name
+        assert d.metadata["error_joints"] == ["shoulder_abduction", "shoulder_flexion"]
+        # growing along the movement: where the arm first passes 60 degrees it has drifted less than at the end
+        high = np.flatnonzero(elevation >= np.radians(60.0))
+        if high.size:
+            early = towards_forward * (own[high[0]] - _mean(correct, lambda c: plane(c)[0][np.argmax(plane(c)[1] >= np.radians(60.0))])) / DEG
+            assert early < 0.8 * drift, (d.name, early, drift)
 
 
 @pytest.mark.parametrize("exercise", EXERCISES)
@@ -575,6 +579,7 @@ def test_found_through_the_registry_and_load_dataset():
 
 def test_config_file_names_the_plugin_with_its_defaults():
     config = yaml.safe_load(files("psmkit_conf").joinpath("dataset/synthetic.yaml").read_text())
-    assert config == {"name": "synthetic", "exercise": "lateral_raise", "seed": 0}
+    assert config == {"name": "synthetic", "exercise": "lateral_raise", "seed": 0, "people": 6,
+                      "roles": ["therapist", "correct", "erroneous"], "errors": list(ERROR_TYPES), "sample_rate": 300.0}
     options = {k: v for k, v in config.items() if k != "name"}
     assert SyntheticDataset(**options).settings() == SyntheticDataset().settings()

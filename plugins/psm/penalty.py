@@ -144,11 +144,12 @@ RATIO_GROUPS: tuple[str, ...] = ("effort", "kinetic_energy", "position", "direct
 DEFAULT_FAMILIES: tuple[str, ...] = ("trunk_tilt", "acceleration_profile", "range_of_motion", "start_posture")
 #: The anatomical progress's families and the groups its total sums (docs/evaluation.md).
 ANATOMICAL_FAMILIES: tuple[str, ...] = (
-    "anatomical_range", "trunk_lean", "lean_peak", "plane_of_elevation", "elbow_change", "elevation_hold",
-    "axial_change", "tempo", "start_angles", "elbow_flexion", "rhythm",
+    "anatomical_range", "trunk_lean", "lean_peak", "plane_of_elevation", "plane_drift", "elbow_change",
+    "elbow_flexion", "elevation_hold", "start_angles", "rhythm", "smoothness", "axial_change", "tempo",
 )
 ANATOMICAL_GROUPS: tuple[str, ...] = (
-    "range", "trunk", "lean_peak", "plane", "elbow", "hold", "start", "elbow_flexion", "rhythm",
+    "range", "trunk", "lean_peak", "plane", "plane_drift", "elbow", "elbow_flexion", "hold", "start", "rhythm",
+    "smoothness",
 )
 #: Smallest deviations [deg] that count, per group: floors of the therapist's spread (three
 #: demonstrations can be nearly identical by chance).
