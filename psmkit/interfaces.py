@@ -26,6 +26,7 @@ import copy
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -781,3 +782,16 @@ class DatasetSource(_Named, ABC):
     def settings(self) -> dict[str, Any]:
         """The resolved preprocessing settings, stored with trained models."""
         return {"name": self.name, **copy.deepcopy(self.options)}
+
+    @classmethod
+    def example(cls, directory: Path) -> dict[str, Any]:
+        """Write a small example of this source's input under ``directory``; return the options that load it.
+
+        ``directory`` exists and is empty. The example is a few labelled
+        demonstrations in the source's own input format (files, a folder layout),
+        small enough to load in a second; the contract tests
+        (:mod:`psmkit.testing`, ``psmkit plugins --check``) load every dataset
+        through it. Default ``{}``: the source needs no input (it generates its
+        demonstrations, or its defaults find them).
+        """
+        return {}
