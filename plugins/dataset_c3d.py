@@ -256,6 +256,63 @@ class C3dDataset(psmkit.DatasetSource):
             raise empty_dataset_error(f"c3d folder {str(root)!r}", self.dropped, "no .c3d files found")
         return demos
 
+    @classmethod
+    def example(cls, directory: Path) -> dict[str, Any]:
+        """Write a small folder of C3D files under ``directory``; return the options that load it.
+
+        Lateral raises of a synthetic arm (:func:`psmkit.kinematics.markers_from_angles`,
+        Plug-in Gait labels, millimetres, 100 Hz), labelled by folder:
+        ``therapist/`` three, ``correct/`` two (one with the left arm and a
+        subject prefix on the labels), ``erroneous/`` two whose raise stops at 60 % of the range.
+        """
+        from psmkit.kinematics import markers_from_angles
+        from psmkit.testing import raise_motion
+
+        directory = Path(directory)
+        for label, index, reach, side in (
+            ("therapist", 1, 1.0, "right"), ("therapist", 2, 1.02, "right"), ("therapist", 3, 0.98, "right"),
+            ("correct", 1, 1.0, "right"), ("correct", 2, 0.97, "left"),
+            ("erroneous", 1, 0.6, "right"), ("erroneous", 2, 0.62, "right"),
+        ):  # fmt: skip
+            q = raise_motion(0.2 + 1.8 * reach, rest=40, rise=100, hold=10, lower=True, tail=30)
+            markers = markers_from_angles(q, side=side, scale=1000.0)
+            labels = {role: f"Subject:{role}" for role in markers} if side == "left" else None
+            write_c3d(directory / label / f"rep{index:02d}.c3d", markers, labels=labels)
+        return {"path": str(directory)}
+
+
+def write_c3d(
+    path: str | Path,
+    markers: Mapping[str, np.ndarray],
+    labels: Mapping[str, str] | None = None,
+    rate: float = 100.0,
+    units: str = "mm",
+) -> Path:
+    """Write markers to a C3D file with ezc3d.
+
+    ``markers`` maps names to positions, shape (T, 3), in ``units``; NaN marks
+    occluded samples. ``labels`` renames markers in the file (e.g. a subject
+    prefix, ``Jane:RSHO``). ``rate`` is the point rate [Hz]. The parent folders
+    are created. Returns the path.
+    """
+    import ezc3d
+
+    path = Path(path)
+    names = list(markers)
+    labels = labels or {}
+    recording = ezc3d.c3d()
+    recording["parameters"]["POINT"]["RATE"]["value"] = [rate]
+    recording["parameters"]["POINT"]["LABELS"]["value"] = tuple(labels.get(n, n) for n in names)
+    recording["parameters"]["POINT"]["UNITS"]["value"] = [units]
+    n_frames = markers[names[0]].shape[0]
+    points = np.ones((4, len(names), n_frames))
+    for index, name in enumerate(names):
+        points[:3, index, :] = np.asarray(markers[name]).T
+    recording["data"]["points"] = points
+    path.parent.mkdir(parents=True, exist_ok=True)
+    recording.write(str(path))
+    return path
+
 
 def register(registry: psmkit.Registry) -> None:
     """Register the ``c3d`` dataset."""

@@ -26,11 +26,13 @@ import collections
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 import psmkit
 from psmkit.errors import ConfigError, DatasetError, DemonstrationError
+from psmkit.kinematics import ARM_JOINTS
 from psmkit.preprocessing import (
     ColumnCountError,
     MissingColumnError,
@@ -308,6 +310,67 @@ class FilesDataset(psmkit.DatasetSource):
         if not demos:
             raise empty_dataset_error(f"files dataset {str(root)!r}", self.dropped, "no .csv or .npz files found")
         return demos
+
+    @classmethod
+    def example(cls, directory: Path) -> dict[str, Any]:
+        """Write a small example folder under ``directory``; return the options that load it.
+
+        Seven lateral raises at 100 Hz with a ``trunk_tilt`` column, labelled by
+        folder: ``therapist/`` three CSV files, ``correct/`` two NPZ files,
+        ``erroneous/`` two CSV files whose raise stops at 60 % of the range.
+        """
+        from psmkit.testing import raise_motion
+
+        directory = Path(directory)
+        for label, reach, count, suffix in (
+            ("therapist", 1.0, 3, ".csv"),
+            ("correct", 1.0, 2, ".npz"),
+            ("erroneous", 0.6, 2, ".csv"),
+        ):
+            for index in range(count):
+                seed = 10 * len(label) + index
+                q = raise_motion(0.2 + 1.8 * reach * (1 + 0.02 * index), rest=20, hold=20, noise=0.0005, seed=seed)
+                t = np.arange(q.shape[0]) / 100.0
+                tilt = 0.02 * (q[:, 0] - q[0, 0])
+                path = directory / label / f"rep{index + 1:02d}{suffix}"
+                if suffix == ".csv":
+                    write_csv(path, {TIME_COLUMN: t, **dict(zip(ARM_JOINTS, q.T)), "trunk_tilt": tilt})
+                else:
+                    write_npz(path, t, q, ARM_JOINTS, trunk_tilt=tilt)
+        return {"path": str(directory), "signals": ["trunk_tilt"]}
+
+
+def write_csv(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
+    """Write a CSV demonstration file: a header of the column names, then one row per sample.
+
+    ``columns`` maps names to arrays of shape (T,), in file order (``t`` for the
+    time, joints, signals). The parent folders are created. Returns the path.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rows = np.column_stack(list(columns.values()))
+    path.write_text(
+        ",".join(columns) + "\n" + "\n".join(",".join(f"{v:.10g}" for v in row) for row in rows) + "\n"
+    )
+    return path
+
+
+def write_npz(
+    path: str | Path,
+    t: np.ndarray | None,
+    q: np.ndarray,
+    names: Sequence[str] = ARM_JOINTS,
+    **signals: np.ndarray,
+) -> Path:
+    """Write an NPZ demonstration file: ``q`` (T, n), ``joint_names`` (n,) as strings, ``t`` (T,)
+    unless None (then the loader needs ``sample_rate``), and one (T,) array per signal."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {"q": q, "joint_names": np.array(names, dtype=str), **signals}
+    if t is not None:
+        arrays[TIME_COLUMN] = t
+    np.savez(path, **arrays)
+    return path
 
 
 def register(registry: psmkit.Registry) -> None:

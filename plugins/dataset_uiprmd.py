@@ -408,6 +408,58 @@ class UiprmdDataset(psmkit.DatasetSource):
             for d in demos
         ]
 
+    @classmethod
+    def example(cls, directory: Path) -> dict[str, Any]:
+        """Write a small UI-PRMD-style folder under ``directory``; return the options that load it.
+
+        Movement ``m07`` (lateral raise), Positions files of a synthetic arm
+        (:func:`psmkit.kinematics.markers_from_angles`, millimetres, 100 Hz):
+        subject 1 three correct episodes (the therapist's, with the default
+        ``therapist_count``), subject 2 two correct and two incorrect ones (the
+        left arm; the incorrect raises stop at 60 % of the range).
+        """
+        from psmkit.kinematics import markers_from_angles
+        from psmkit.testing import raise_motion
+
+        directory = Path(directory)
+        for subject, episode, correct, reach in (
+            (1, 1, True, 1.0), (1, 2, True, 1.02), (1, 3, True, 0.98),
+            (2, 1, True, 1.0), (2, 2, True, 0.97), (2, 1, False, 0.6), (2, 2, False, 0.62),
+        ):  # fmt: skip
+            q = raise_motion(0.2 + 1.9 * reach, rest=50, rise=100, hold=20, lower=True, tail=40)
+            markers = markers_from_angles(
+                q, side="right" if subject == 1 else "left", body_position=(0.3, 0.05, 0.9), scale=1000.0
+            )
+            noise = np.random.default_rng(10 * subject + episode + 5 * (not correct))
+            markers = {role: value + noise.normal(scale=0.3, size=value.shape) for role, value in markers.items()}
+            write_positions(episode_path(directory, "m07", subject, episode, correct), markers)
+        return {"root": str(directory), "movement": "m07"}
+
+
+def episode_path(root: str | Path, movement: str, subject: int, episode: int, correct: bool = True) -> Path:
+    """Where UI-PRMD keeps an episode's Positions file under ``root``."""
+    if correct:
+        return Path(root) / CORRECT_FOLDER / f"{movement}_s{subject:02d}_e{episode:02d}_positions.txt.gz"
+    return Path(root) / INCORRECT_FOLDER / f"{movement}_s{subject:02d}_e{episode:02d}_positions_inc.txt.gz"
+
+
+def write_positions(path: str | Path, markers: dict[str, np.ndarray]) -> Path:
+    """Write a Positions file (gzip text, :data:`MARKERS` x (x, y, z) per row, in mm).
+
+    ``markers`` maps marker names to positions, shape (T, 3); markers not given
+    stand still at made-up places. The parent folders are created. Returns the path.
+    """
+    path = Path(path)
+    n_frames = next(iter(markers.values())).shape[0]
+    table = np.zeros((n_frames, len(MARKERS), 3))
+    for index, name in enumerate(MARKERS):
+        table[:, index] = markers.get(name, np.array([10.0 * index, 5.0, 100.0 + index]))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rows = "\n".join(",".join(f"{v:.6f}" for v in row) for row in table.reshape(n_frames, -1))
+    with gzip.open(path, "wt") as handle:
+        handle.write(rows + "\n")
+    return path
+
 
 def register(registry: psmkit.Registry) -> None:
     """Register the ``uiprmd`` dataset."""

@@ -6,7 +6,6 @@ import json
 from importlib.resources import files
 from pathlib import Path
 
-import ezc3d
 import numpy as np
 import pytest
 import yaml
@@ -14,7 +13,7 @@ import yaml
 from psmkit.errors import ConfigError, DatasetError
 from psmkit.kinematics import MARKER_ROLES, markers_from_angles
 from psmkit.preprocessing import MissingMarkerError, UnreadableFileError
-from psmkit_plugins.dataset_c3d import C3dDataset, read_c3d_markers
+from psmkit_plugins.dataset_c3d import C3dDataset, read_c3d_markers, write_c3d
 
 RATE = 100.0
 ONSET, RISE = 40, 100
@@ -27,28 +26,6 @@ def lateral_raise(high: float = 2.0) -> np.ndarray:
     )
     n = elevation.size
     return np.column_stack([elevation, np.full(n, 0.1), np.full(n, 0.2), np.full(n, 0.5)])
-
-
-def write_c3d(
-    path: Path,
-    markers: dict[str, np.ndarray],
-    labels: dict[str, str] | None = None,
-    rate: float = RATE,
-) -> None:
-    """Write markers (mm) to a C3D file; NaN marks occluded samples."""
-    names = list(markers)
-    labels = labels or {}
-    recording = ezc3d.c3d()
-    recording["parameters"]["POINT"]["RATE"]["value"] = [rate]
-    recording["parameters"]["POINT"]["LABELS"]["value"] = tuple(labels.get(n, n) for n in names)
-    recording["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
-    n_frames = markers[names[0]].shape[0]
-    points = np.ones((4, len(names), n_frames))
-    for index, name in enumerate(names):
-        points[:3, index, :] = markers[name].T
-    recording["data"]["points"] = points
-    path.parent.mkdir(parents=True, exist_ok=True)
-    recording.write(str(path))
 
 
 @pytest.fixture(scope="module")

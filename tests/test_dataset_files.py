@@ -19,7 +19,7 @@ from psmkit.preprocessing import (
     RecordingFormatError,
     UnreadableFileError,
 )
-from psmkit_plugins.dataset_files import FilesDataset, read_demonstration_file
+from psmkit_plugins.dataset_files import FilesDataset, read_demonstration_file, write_csv, write_npz
 
 JOINTS = ("shoulder_abduction", "shoulder_flexion", "shoulder_int_rotation", "elbow_flexion")
 
@@ -32,23 +32,6 @@ def trajectory(
     q = scale * np.column_stack([np.sin(t + k) + 0.01 * rng.normal(size=n) for k in range(4)])
     tilt = 0.05 * t
     return t, q, tilt
-
-
-def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    header = ",".join(columns)
-    rows = np.column_stack(list(columns.values()))
-    path.write_text(
-        header + "\n" + "\n".join(",".join(f"{v:.10g}" for v in row) for row in rows) + "\n"
-    )
-
-
-def write_npz(path: Path, t, q, names=JOINTS, **signals) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {"q": q, "joint_names": np.array(names, dtype=str), **signals}
-    if t is not None:
-        arrays["t"] = t
-    np.savez(path, **arrays)
 
 
 @pytest.fixture

@@ -27,11 +27,10 @@ from psmkit.preprocessing import (
     UnreadableFileError,
 )
 from psmkit_plugins.dataset_uiprmd import (
-    CORRECT_FOLDER,
-    INCORRECT_FOLDER,
-    MARKERS,
     UiprmdDataset,
+    episode_path,
     read_positions,
+    write_positions,
 )
 
 RATE = 100.0
@@ -69,28 +68,6 @@ def recording(
     return {
         role: values + rng.normal(scale=0.3, size=values.shape) for role, values in markers.items()
     }
-
-
-def write_positions(path: Path, markers: dict[str, np.ndarray]) -> None:
-    """Write a Positions file: 39 markers x (x, y, z) in mm, markers not given are static."""
-    n_frames = next(iter(markers.values())).shape[0]
-    table = np.zeros((n_frames, len(MARKERS), 3))
-    for index, name in enumerate(MARKERS):
-        table[:, index] = markers.get(name, np.array([10.0 * index, 5.0, 100.0 + index]))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    rows = "\n".join(",".join(f"{v:.6f}" for v in row) for row in table.reshape(n_frames, -1))
-    with gzip.open(path, "wt") as handle:
-        handle.write(rows + "\n")
-
-
-def episode_path(
-    root: Path, movement: str, subject: int, episode: int, correct: bool = True
-) -> Path:
-    if correct:
-        return root / CORRECT_FOLDER / f"{movement}_s{subject:02d}_e{episode:02d}_positions.txt.gz"
-    return (
-        root / INCORRECT_FOLDER / f"{movement}_s{subject:02d}_e{episode:02d}_positions_inc.txt.gz"
-    )
 
 
 TRUTH: dict[str, np.ndarray] = {}
