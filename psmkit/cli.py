@@ -9,6 +9,7 @@
     psmkit run [OVERRIDES]                    the main job: train and grade each exercise, write a report
     psmkit summarize DIR                      gather the metrics.json files under DIR into one table
     psmkit plugins [--json]                   list registered plugins, and those that failed to load
+    psmkit plugins --check [--only NAME]      run the plugin contract tests (psmkit.testing) over them
 
 ``train``, ``evaluate``, ``reproduce`` and ``run`` are Hydra apps composed
 from the config groups in ``conf/`` (installed as the package
@@ -26,11 +27,13 @@ The commands only compose and print: the work is done by
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
+import os
 import sys
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -297,16 +300,30 @@ def _plugins(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(
         prog="psmkit plugins",
         description="List every registered plugin by kind, with its distribution and version, "
-        "and every plugin that failed to load.",
+        "and every plugin that failed to load. With --check, run the contract tests of "
+        "psmkit.testing over them instead: a table of checks passed per plugin, and each "
+        "failure with the plugin, the contract and the reason (exit code 1 if any fails).",
     )
     parser.add_argument("--json", action="store_true", help="print JSON instead of tables")
-    parser.add_argument("-v", "--verbose", action="store_true", help="also show each plugin's class")
+    parser.add_argument(
+        "-v", "--verbose", action="store_true",
+        help="also show each plugin's class; with --check, why checks do not apply and each failure's traceback",
+    )
+    parser.add_argument("--check", action="store_true", help="run the plugin contract tests (psmkit.testing)")
+    parser.add_argument(
+        "--only", action="append", metavar="NAME",
+        help="with --check: only these plugins (a registered name, kind:name, or an entry-point name); repeatable",
+    )
     options = parser.parse_args(argv)
+    if options.only and not options.check:
+        parser.error("--only goes with --check")
     from psmkit.registry import KINDS, load_registry
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PluginLoadWarning)  # failures are listed below instead
         registry = load_registry()
+    if options.check:
+        return _check_plugins(registry, options)
     registrations = registry.registrations()
     if options.json:
         document = {
@@ -357,6 +374,98 @@ def _plugins(argv: list[str]) -> int:
     else:
         console.print("no plugin failed to load")
     return 0
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr() -> Iterator[None]:
+    """Send what runs inside to stderr, also what compiled code writes to file descriptor 1,
+    so that stdout holds only the report (a table, or JSON)."""
+    sys.stdout.flush()
+    try:
+        descriptor = sys.stdout.fileno()
+        sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # not a real file (captured output)
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+        return
+    saved = os.dup(descriptor)
+    try:
+        os.dup2(sys.stderr.fileno(), descriptor)
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        sys.stderr.flush()
+        os.dup2(saved, descriptor)
+        os.close(saved)
+
+
+def _check_plugins(registry: Registry, options: argparse.Namespace) -> int:
+    """``psmkit plugins --check``: the contract tests over the registered plugins."""
+    import time
+
+    from rich.table import Table
+
+    from psmkit.testing import format_traceback, run_contracts
+
+    console = _console()
+    began = time.perf_counter()
+    with warnings.catch_warnings(), _stdout_to_stderr():
+        # Plugins' warnings and prints (solver banners) on the small inputs are not the report.
+        warnings.simplefilter("ignore")
+        outcomes = run_contracts(registry, only=options.only)
+    elapsed = time.perf_counter() - began
+    if not outcomes:
+        print(f"psmkit plugins --check: no registered plugin matches {options.only}", file=sys.stderr)
+        return 2
+    plugins: dict[tuple[str, str], list[Any]] = {}
+    for outcome in outcomes:
+        plugins.setdefault((outcome.case.kind, outcome.case.name), []).append(outcome)
+    failed = [o for o in outcomes if o.status == "failed"]
+    if options.json:
+        document = {
+            "plugins": [
+                {
+                    "kind": kind, "name": name, "origin": results[0].origin,
+                    "passed": sum(o.status == "passed" for o in results),
+                    "applicable": sum(o.status != "n/a" for o in results),
+                    "checks": [
+                        {"case": o.case.id, "status": o.status, "message": o.message, "seconds": round(o.seconds, 3)}
+                        for o in results
+                    ],
+                }
+                for (kind, name), results in plugins.items()
+            ],
+            "failures": [o.describe() for o in failed],
+            "seconds": round(elapsed, 1),
+        }
+        print(json.dumps(document, indent=2))
+        return 1 if failed else 0
+    table = Table(title=f"contract checks of {len(plugins)} plugin{'' if len(plugins) == 1 else 's'}", title_justify="left", box=None)
+    for column in ("plugin", "kind", "passed", "n/a", "from"):
+        table.add_column(column, no_wrap=column != "from")
+    for (kind, name), results in plugins.items():
+        passed = sum(o.status == "passed" for o in results)
+        applicable = sum(o.status != "n/a" for o in results)
+        style = "red" if passed < applicable else None
+        table.add_row(
+            name, kind, f"{passed}/{applicable}", str(len(results) - applicable) if applicable < len(results) else "",
+            results[0].origin, style=style,
+        )
+    console.print(table)
+    if options.verbose:
+        for outcome in outcomes:
+            if outcome.status == "n/a":
+                console.print(f"n/a  {outcome.case.id}: {outcome.message}")
+    for outcome in failed:
+        console.print(f"FAILED {outcome.case.id}: {outcome.describe()}", style="red")
+        if options.verbose:
+            console.print(format_traceback(outcome))
+    summary = (
+        f"{sum(o.status == 'passed' for o in outcomes)} passed, {len(failed)} failed, "
+        f"{sum(o.status == 'n/a' for o in outcomes)} n/a in {elapsed:.1f} s"
+    )
+    console.print(summary, style="red" if failed else None)
+    return 1 if failed else 0
 
 
 def _summarize(argv: list[str]) -> int:
