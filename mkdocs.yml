@@ -57,6 +57,7 @@ nav:
           - psmkit.report: reference/report.md
           - psmkit.figures: reference/figures.md
           - psmkit.cli: reference/cli.md
+          - psmkit.testing: reference/testing.md
 plugins:
   - search
   - mkdocstrings:
@@ -96,6 +97,8 @@ plugins:
                     - psmkit.job
                     - psmkit.results
                     - psmkit.report
+                    - psmkit.testing
+                    - psmkit_pytest
                     - psmkit_plugins.dmp
                     - psmkit_plugins.gmm
                     - psmkit_plugins.dtw

@@ -24,24 +24,24 @@ A check that does not apply (an evaluator that does not support a model, a
 learner whose needs the reference problem does not meet, a constraint set
 with nothing to verify on a rollout) is reported as ``n/a``, with the reason.
 
-The tolerances (module constants) and why
------------------------------------------
-``GOAL_TOLERANCE`` = 0.01 rad (0.57 degrees)
-    How close a reproduction must end to the goal it was given: below what
-    marker-based joint angles resolve (a few degrees), 20 times the psm's
-    settle tolerance; the built-in models end within 3e-4 rad.
-``START_TOLERANCE`` = 1e-6 rad
-    The start pose is the initial condition of the rollout, so it is exact up to rounding.
-``ROUND_TRIP_TOLERANCE`` = 1e-9
-    A reloaded model reproduces, and a reloaded evaluator scores, as the saved
-    one did: saving is plain arrays and JSON numbers, which round-trip
-    exactly, so only a change of the computation can exceed this.
-``EXPERT_RTOL`` = 1e-3
-    ``expert_value`` against an independent integral of ``(values - v)^2``
-    (:func:`adaptive_integral`, converged to 1e-9): the relative error of the family's own rule.
-``LIMIT_TOLERANCE`` = 0.01
-    A verified peak may exceed its limit by 1 %: the plan keeps within the
-    limit and the tracking controller's deviation from the plan is below 0.1 % on the built-ins.
+The tolerances, module constants, and why each is what it is:
+
+- ``GOAL_TOLERANCE`` = 0.01 rad (0.57 degrees): how close a reproduction
+  must end to the goal it was given; below what marker-based joint angles
+  resolve (a few degrees) and 20 times the psm's settle tolerance (the
+  built-in models end within 3e-4 rad of it).
+- ``START_TOLERANCE`` = 1e-6 rad: the start pose is the rollout's initial
+  condition, exact up to rounding.
+- ``ROUND_TRIP_TOLERANCE`` = 1e-9: a reloaded model reproduces, and a
+  reloaded evaluator scores, as the saved one did; saving is plain arrays
+  and JSON numbers, which round-trip exactly, so only a change of the
+  computation exceeds it.
+- ``EXPERT_RTOL`` = 1e-3: ``expert_value`` against an independent integral
+  of ``(values - v)^2`` (:func:`adaptive_integral`, converged to 1e-9), the
+  relative error of the family's own rule.
+- ``LIMIT_TOLERANCE`` = 0.01: a verified peak may exceed its limit by 1 %;
+  the plan keeps within the limit, and the tracking controller's deviation
+  from the plan is below 0.1 % on the built-ins.
 """
 
 from __future__ import annotations
@@ -99,16 +99,24 @@ __all__ = [
     "Outcome",
     "ContractSuite",
     "BoundCase",
+    "FakeWeightProblem",
+    "cases_of",
+    "format_traceback",
     "contract_tests",
     "parametrize_contracts",
     "run_contracts",
     "raise_motion",
 ]
 
+#: How close [rad] a reproduction must end to its goal.
 GOAL_TOLERANCE = 1e-2
+#: How close [rad] a reproduction must start to its start.
 START_TOLERANCE = 1e-6
+#: Largest change (relative, at least absolute) of a reproduction or a penalty after save and load.
 ROUND_TRIP_TOLERANCE = 1e-9
+#: Largest relative difference of ``expert_value`` from an independent integral.
 EXPERT_RTOL = 1e-3
+#: How far over 1 a verified limit fraction, and over ``max_phase_speed()`` a phase speed, may go (relative).
 LIMIT_TOLERANCE = 1e-2
 
 #: The checks of each plugin kind, by name, with what each checks. The checks
@@ -806,7 +814,12 @@ def _objective_fits(s: ContractSuite, case: Case) -> None:
     family, bases, setup = s.family_bases(case.name)
     space = setup["space"]
     if not isinstance(bases, list) or not bases:
-        _fail(f"fit returned {bases!r} on the reference demonstrations, not a non-empty list of Basis")
+        lacking = sorted({signal for d in s.training for signal in family.missing_signals(d)})
+        hint = (
+            f" (the reference demonstrations lack the signals {lacking} it requires: check it with a "
+            "psmkit.testing.Reference whose dataset has them)" if lacking else ""
+        )
+        _fail(f"fit returned {bases!r} on the reference demonstrations, not a non-empty list of Basis{hint}")
     known = space.characteristics()
     for basis in bases:
         if not isinstance(basis, Basis):

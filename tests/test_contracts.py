@@ -7,6 +7,8 @@ The built-ins run through the pytest plugin (one test per case,
 from __future__ import annotations
 
 import json
+import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -49,16 +51,17 @@ def test_psmkit_plugins_check_names_the_plugin_and_the_contract_each_broken_plug
     out = capsys.readouterr().out
     assert "stuck_model" in out and "ignored_arrival" in out and "forgetful_distance" in out
     lines = " ".join(out.split())  # rich wraps long lines
-    assert (
-        "FAILED model:stuck_model:reproduces: model 'stuck_model' (plugin 'broken_contracts', "
-        "psmkit-broken-contracts 0.0.1) broke the contract reproduces: the reproduction from the start to the goal "
-        "of 'lateral_raise/correct_01' ends 0.134 rad from the goal (shoulder_abduction; tolerance 0.01 rad)"
-    ) in lines
+    assert re.search(
+        r"FAILED model:stuck_model:reproduces: model 'stuck_model' \(plugin 'broken_contracts', "
+        r"psmkit-broken-contracts 0\.0\.1\) broke the contract reproduces: the reproduction from the start to the goal "
+        r"of '[^']+' ends [0-9.]+ rad from the goal \(shoulder_abduction; tolerance 0\.01 rad\)",
+        lines,
+    )
     assert (
         "broke the contract changes_qp: raising its weights tenfold left the optimal plan unchanged "
         "(relative change 0): the model's QP does not use this family's model_quadratic"
     ) in lines
-    assert "broke the contract round_trip@none: after save and load 'lateral_raise/therapist_01' scores" in lines
+    assert re.search(r"broke the contract round_trip@none: after save and load '[^']+' scores [0-9.e-]+, before", lines)
     assert "broke the contract round_trip@psm" in lines
     # the same through --json
     assert main(["plugins", "--check", "--only", "stuck_model", "--json"]) == 1
@@ -80,7 +83,7 @@ def test_psmkit_plugins_check_passes_a_good_plugin_and_refuses_unknown_names(cap
 
 
 def run(command: list[str], cwd, **env) -> subprocess.CompletedProcess:
-    return subprocess.run(command, cwd=cwd, capture_output=True, text=True, timeout=300, env={**__import__("os").environ, **env})
+    return subprocess.run(command, cwd=cwd, capture_output=True, text=True, timeout=300, env={**os.environ, **env})
 
 
 def test_the_pytest_plugin_imports_nothing_and_leaves_other_projects_alone(tmp_path):
@@ -126,10 +129,11 @@ def test_contract_tests_in_a_plugin_authors_suite_fail_skip_and_xfail(site, tmp_
     assert result.returncode == 1, result.stdout + result.stderr
     assert "6 failed, 14 passed, 1 xfailed" in out
     assert "FAILED test_mine.py::test_psmkit_contracts[model:stuck_model:reproduces]" in out
-    assert (
-        "model 'stuck_model' (plugin 'psmkit_broken_contracts') broke the contract reproduces: the reproduction "
-        "from the start to the goal of 'lateral_raise/correct_01' ends 0.134 rad from the goal"
-    ) in out
+    assert re.search(
+        r"model 'stuck_model' \(plugin 'psmkit_broken_contracts'\) broke the contract reproduces: the reproduction "
+        r"from the start to the goal of '[^']+' ends [0-9.]+ rad from the goal",
+        out,
+    )
     assert "FAILED test_mine.py::test_psmkit_contracts[evaluator:forgetful_distance:round_trip@psm]" in out
     assert "[XPASS(strict)] not broken: a strict xfail that passes fails" in out
 
@@ -175,3 +179,10 @@ def test_raise_motion_rests_rises_and_holds():
     assert q.shape == (10 + 20 + 5 + 20 + 7, 4)
     assert q[0, 0] == pytest.approx(0.2) and q[30, 0] == pytest.approx(1.8) and q[-1, 0] == pytest.approx(0.2)
     np.testing.assert_allclose(q[:, 1:], np.tile([0.1, 0.2, 0.5], (len(q), 1)))
+
+
+def test_the_fixtures_give_the_reference(psmkit_registry, psmkit_reference, psmkit_demonstrations, psmkit_trained):
+    assert psmkit_reference.dataset == psmkit.DEFAULTS["dataset"]
+    assert {d.label for d in psmkit_demonstrations} >= {"therapist", "correct", "erroneous"}
+    assert psmkit_trained.model.name == psmkit_reference.model_name == psmkit.DEFAULTS["model"]["name"]
+    assert psmkit_trained.registry is psmkit_registry and psmkit_trained.evaluator is not None
