@@ -59,7 +59,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -208,15 +208,21 @@ class NotApplicable(Exception):
 
 @dataclass(frozen=True)
 class Reference:
-    """What the contracts run on.
+    """What the contracts run on (defaults: the default config's, ``psmkit.DEFAULTS``).
 
-    dataset : mapping, ``{"name": ..., **options}`` of the reference demonstrations
-        (default: the default config's, the built-in synthetic lateral raise).
-    model : mapping, the reference model objectives and learners are checked on
-        (default: the default config's ``psm``).
-    objectives : sequence of mappings, its objectives (default: the default config's, Table I).
-    learner : mapping or None, the learner the trained models use (None: the model's own weights).
-    per_label : int, demonstrations of each label that evaluators score.
+    Parameters
+    ----------
+    dataset : mapping
+        ``{"name": ..., **options}`` of the reference demonstrations (the built-in
+        synthetic lateral raise); those labelled ``therapist`` train, the others are held out.
+    model : mapping
+        The model objectives and learners are checked on, and its options (the ``psm``).
+    objectives : sequence of mappings
+        Its objectives (the Table I families with expert desired values).
+    learner : mapping or None
+        The learner trained models use (None: the model's own weights).
+    per_label : int
+        Demonstrations of each label that evaluators score.
     """
 
     dataset: Mapping[str, Any] = field(default_factory=lambda: dict(DEFAULTS["dataset"]))
@@ -304,7 +310,7 @@ def cases_of(registration: Registration, registry: Registry) -> list[Case]:
 # ---------------------------------------------------------------------------- helpers
 
 
-def _fail(message: str) -> None:
+def _fail(message: str) -> NoReturn:
     raise ContractFailure(message)
 
 
@@ -541,9 +547,11 @@ class ContractSuite:
             except Exception as error:  # noqa: BLE001 - reported to each dependent check
                 self._cache[key] = (False, error)
         ok, value = self._cache[key]
-        if not ok:
-            raise ContractFailure(f"needs {what}, which failed: {type(value).__name__}: {value}") from value
-        return value
+        if ok:
+            return value
+        if isinstance(value, ContractFailure | NotApplicable):
+            raise type(value)(str(value)) from value.__cause__
+        raise ContractFailure(f"needs {what}, which failed: {type(value).__name__}: {value}") from value
 
     def create(self, kind: str, name: str, **options: Any) -> Any:
         """A fresh instance through the suite's registry (its defaults, or ``options``)."""
@@ -800,7 +808,7 @@ def _model_constraint(s: ContractSuite, case: Case) -> None:
     except Exception as error:  # noqa: BLE001
         _fail(
             f"reproduce with {case.partner!r}, which it cannot honour (it supports "
-            f"{sorted(model_cls.constraint_support) or 'no way'}; the set needs {sorted(constraint_cls.honoured_by)}), "
+            f"{sorted(model_cls.constraint_support) or 'none'}; the set needs {sorted(constraint_cls.honoured_by)}), "
             f"raised {type(error).__name__} instead of UnsupportedError: {error}"
         )
     _fail(
