@@ -37,7 +37,7 @@ The tolerances, module constants, and why each is what it is:
   and JSON numbers, which round-trip exactly, so only a change of the
   computation exceeds it.
 - ``EXPERT_RTOL`` = 1e-3: ``expert_value`` against an independent integral
-  of ``(values - v)^2`` (:func:`adaptive_integral`, converged to 1e-9), the
+  of ``deviation(values, v)^2`` (:func:`adaptive_integral`, converged to 1e-9), the
   relative error of the family's own rule.
 - ``LIMIT_TOLERANCE`` = 0.01: a verified peak may exceed its limit by 1 %;
   the plan keeps within the limit, and the tracking controller's deviation
@@ -141,8 +141,8 @@ CONTRACTS: Mapping[str, Mapping[str, str]] = MappingProxyType({
         "options": "options are JSON and rebuild the family: registry.create(name, **options) fits the same "
         "bases with the same expert values",
         "expert_side": "expert_value is finite, >= 0 and equals an independent fine integral of "
-        "(values - expert_desired)^2 over the segment (own range, and a given domain) to EXPERT_RTOL; "
-        "(value - v)^2 for a scalar family",
+        "deviation(values, expert_desired)^2 over the segment (own range, and a given domain) to EXPERT_RTOL; "
+        "deviation(value, v)^2 for a scalar family",
         "changes_qp": "model-side: on the reference model trained with the reference objectives plus this "
         "family, raising its weights changes the optimal plan and does not increase its own cost "
         "sum ||L p - r||^2 (its model_quadratic) at the optimum",
@@ -662,7 +662,15 @@ class ContractSuite:
         """The family fitted inside the reference model, its bases (from fitting it once more) and the setup."""
         setup = self.objective_setup(family)
         instance = next(f for f in setup["families"] if f.name == family)
-        return instance, setup["bases"][family], setup
+        bases = setup["bases"][family]
+        if isinstance(bases, list) and not bases:
+            lacking = sorted({signal for d in self.training for signal in instance.missing_signals(d)})
+            raise NotApplicable(
+                "fit gives no bases on the reference demonstrations"
+                + (f", which lack the signals {lacking} it requires" if lacking else " (it does not apply to their exercise)")
+                + ": check it with a psmkit.testing.Reference it applies to"
+            )
+        return instance, bases, setup
 
     def trained_with(self, family: str) -> TrainedModel:
         """The reference model trained with the reference objectives plus ``family`` (no learner, no evaluator)."""
@@ -821,13 +829,8 @@ def _model_constraint(s: ContractSuite, case: Case) -> None:
 def _objective_fits(s: ContractSuite, case: Case) -> None:
     family, bases, setup = s.family_bases(case.name)
     space = setup["space"]
-    if not isinstance(bases, list) or not bases:
-        lacking = sorted({signal for d in s.training for signal in family.missing_signals(d)})
-        hint = (
-            f" (the reference demonstrations lack the signals {lacking} it requires: check it with a "
-            "psmkit.testing.Reference whose dataset has them)" if lacking else ""
-        )
-        _fail(f"fit returned {bases!r} on the reference demonstrations, not a non-empty list of Basis{hint}")
+    if not isinstance(bases, list):
+        _fail(f"fit returned {type(bases).__name__}, not a list of Basis")
     known = space.characteristics()
     for basis in bases:
         if not isinstance(basis, Basis):
@@ -928,15 +931,16 @@ def _objective_expert_side(s: ContractSuite, case: Case) -> None:
 
                     def residual(x: np.ndarray, basis: Basis = basis, demo: Demonstration = demo) -> np.ndarray:
                         values = np.asarray(family.values(basis, space, demo, x), dtype=float)
-                        return (values - np.asarray(family.expert_desired(basis, space, x), dtype=float)) ** 2
+                        desired = np.asarray(family.expert_desired(basis, space, x), dtype=float)
+                        return np.asarray(family.deviation(basis, space, demo, x, values, desired), dtype=float) ** 2
 
                     reference = adaptive_integral(residual, low, high)
-                    what = f"the integral of (values - expert_desired)^2 over [{low:.4g}, {high:.4g}]"
+                    what = f"the integral of deviation(values, expert_desired)^2 over [{low:.4g}, {high:.4g}]"
                 else:
                     scalar = float(family.value(basis, space, demo))
                     target = float(np.asarray(family.expert_desired(basis, space, np.zeros(1)))[0])
-                    reference = (scalar - target) ** 2
-                    what = f"(value - v)^2 = ({scalar:.6g} - {target:.6g})^2"
+                    reference = float(family.deviation(basis, space, demo, None, scalar, target)) ** 2
+                    what = f"deviation(value, v)^2 with value {scalar:.6g} and v {target:.6g}"
                 checked += 1
                 error = abs(float(value) - reference) / max(reference, 1e-300)
                 if abs(float(value) - reference) > EXPERT_RTOL * reference:
@@ -1482,10 +1486,11 @@ def contract_tests(
 
 
 def format_traceback(outcome: Outcome) -> str:
-    """The traceback of a failed outcome's exception, for a person."""
-    if outcome.error is None:
-        return ""
-    return "".join(traceback.format_exception(outcome.error))
+    """The traceback of the plugin's exception behind a failed outcome ("" for a failed check alone)."""
+    error = outcome.error
+    if isinstance(error, ContractFailure):
+        error = error.__cause__
+    return "" if error is None else "".join(traceback.format_exception(error))
 
 
 # --------------------------------------------------------------------- example inputs

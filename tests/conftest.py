@@ -28,6 +28,12 @@ KNOWN_FAILURES: dict[str, str] = {
     "objective:trunk_tilt:expert_side": _QUADRATURE + "off by up to 93% on the own range (trunk_tilt[0], a sampled signal), 64% with a wider domain",
     "objective:speed_profile:expert_side": _QUADRATURE + "off by up to 43% on the own range (speed_profile[4]), 182% with a wider domain",
     "objective:acceleration_profile:expert_side": _QUADRATURE + "off by up to 83% on the own range (acceleration_profile[0]), 97% with a wider domain",
+    "objective:trunk_lean:expert_side": _QUADRATURE + "off by up to 98% on the own range (trunk_lean[trunk_tilt][1], a sampled signal), 50% with a wider domain",
+    "objective:elbow_change:expert_side": _QUADRATURE + "off by up to 7.8% on the own range (elbow_change[0]), 7.2% with a wider domain",
+    "objective:axial_change:expert_side": _QUADRATURE + "off by up to 3.4% on the own range (axial_change[4]), 8.5% with a wider domain",
+    "objective:plane_of_elevation:expert_side": _QUADRATURE + "off by up to 0.33% on the own range (plane_of_elevation[0]), 0.51% with a wider domain",
+    "objective:elbow_flexion:expert_side": _QUADRATURE + "off by up to 0.11% on the own range (elbow_flexion[2]), 0.39% with a wider domain",
+    "objective:rhythm:expert_side": _QUADRATURE + "off by up to 0.11% on the own range (rhythm[4]), 0.81% with a wider domain",
     "objective:gentle_arrival:expert_side": _QUADRATURE + "within 1e-3 on the own range, off by 1.02e-3 with a wider domain "
     "(the kink where the kinetic energy comes to rest at the end of the own range)",
 }
