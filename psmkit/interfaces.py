@@ -26,6 +26,7 @@ import copy
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -390,21 +391,23 @@ class BasisObjective(_Named, ABC):
         ``domain`` overrides the integration range (default: the demonstration's own).
         Scalar families give ``(value - v)^2``.
         """
-        from psmkit.objectives import basis_integral
-
         missing = self.missing_signals(demo)
         if missing:
             raise ConfigError(f"demonstration {demo.name!r} lacks the signal(s) {missing} that {self.name!r} needs")
         if not self.distributed:
             desired = float(self.expert_desired(basis, space, np.zeros(1))[0])
             return float(self.deviation(basis, space, demo, None, self.value(basis, space, demo), desired) ** 2)
+        from psmkit.objectives import basis_integrals
+
         low, high = space.segment_domain(basis.segment, demo=demo, domain=domain)
-        return basis_integral(
+        # split where the demonstration's own range ends: its characteristic jumps to rest there
+        cuts = sorted({low, high, *(c for c in (space.own_range(demo) if domain is not None else ()) if low < c < high)})
+        return float(basis_integrals(
             lambda x: self.deviation(
                 basis, space, demo, x, self.values(basis, space, demo, x), self.expert_desired(basis, space, x)
             ),
-            low, high,
-        )
+            [list(zip(cuts[:-1], cuts[1:]))],
+        )[0])
 
     def model_quadratic(
         self, basis: Basis, space: CharacteristicSpace
@@ -827,3 +830,16 @@ class DatasetSource(_Named, ABC):
     def settings(self) -> dict[str, Any]:
         """The resolved preprocessing settings, stored with trained models."""
         return {"name": self.name, **copy.deepcopy(self.options)}
+
+    @classmethod
+    def example(cls, directory: Path) -> dict[str, Any]:
+        """Write a small example of this source's input under ``directory``; return the options that load it.
+
+        ``directory`` exists and is empty. The example is a few labelled
+        demonstrations in the source's own input format (files, a folder layout),
+        small enough to load in a second; the contract tests
+        (:mod:`psmkit.testing`, ``psmkit plugins --check``) load every dataset
+        through it. Default ``{}``: the source needs no input (it generates its
+        demonstrations, or its defaults find them).
+        """
+        return {}

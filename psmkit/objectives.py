@@ -3,8 +3,8 @@
 The computations every basis shares live here, once:
 
 - :func:`basis_integral` / :func:`basis_integrals`: the expert side
-  ``J_b = integral over an interval of (g(x) - v(x))^2 dx`` by Gauss-Legendre
-  quadrature (one basis, or many evaluated with one call of the residual);
+  ``J_b = integral over an interval of (g(x) - v(x))^2 dx`` by composite
+  Gauss-Legendre quadrature (one basis, or many evaluated with one call of the residual);
 - :func:`characteristic_quadratic`: the model side, ``(L, r)`` with
   ``integral (f(x) - v(x))^2 dx = ||L p - r||^2`` for ``f(x) = A(x) p + b(x)``;
 - :func:`shrunk_spread`: the leave-one-out spread of each basis over training
@@ -42,7 +42,9 @@ __all__ = [
     "basis_integrals",
     "characteristic_quadratic",
     "shrunk_spread",
+    "expert_quadrature",
     "QUADRATURE_NODES",
+    "EXPERT_PANELS",
 ]
 
 #: Gauss-Legendre nodes per interval: exact for polynomials up to degree 15.
@@ -59,6 +61,23 @@ def segment_quadrature(low: float, high: float) -> tuple[np.ndarray, np.ndarray]
         return np.full(QUADRATURE_NODES, low), np.zeros(QUADRATURE_NODES)
     half = 0.5 * (high - low)
     return low + half * (_GL_NODES + 1.0), half * _GL_WEIGHTS
+
+
+#: Panels of the composite rule of the expert side: a demonstration's characteristic comes from
+#: sampled signals (kinks between samples, where its own range ends), on which one 8-node rule
+#: per segment errs by up to a quarter; 8 panels of 8 nodes hold the error under 1e-3.
+EXPERT_PANELS = 8
+
+
+def expert_quadrature(low: float, high: float, panels: int = EXPERT_PANELS) -> tuple[np.ndarray, np.ndarray]:
+    """Composite Gauss-Legendre nodes and weights on ``[low, high]``: ``panels`` equal panels of
+    :data:`QUADRATURE_NODES` nodes (empty weights if high <= low)."""
+    if high <= low:
+        return np.full(QUADRATURE_NODES * panels, low), np.zeros(QUADRATURE_NODES * panels)
+    edges = np.linspace(low, high, panels + 1)
+    half = 0.5 * np.diff(edges)
+    nodes = (edges[:-1, None] + half[:, None] * (_GL_NODES[None, :] + 1.0)).ravel()
+    return nodes, (half[:, None] * _GL_WEIGHTS[None, :]).ravel()
 
 
 def basis_integrals(residual: Residual, intervals: Sequence[Sequence[tuple[float, float]]]) -> np.ndarray:
@@ -80,10 +99,10 @@ def basis_integrals(residual: Residual, intervals: Sequence[Sequence[tuple[float
         for low, high in pieces:
             if high <= low:
                 continue
-            x, w = segment_quadrature(low, high)
+            x, w = expert_quadrature(low, high)
             nodes.append(x)
             weights.append(w)
-            owner.append(np.full(QUADRATURE_NODES, index))
+            owner.append(np.full(x.size, index))
     if not nodes:
         return np.zeros(len(intervals))
     values = np.asarray(residual(np.concatenate(nodes)), dtype=float)

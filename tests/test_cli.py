@@ -190,11 +190,11 @@ def test_usage_errors_are_short_and_fail(site, tmp_path, capsys):
 def test_builtin_baselines_end_to_end(tmp_path, capsys):
     train_dir, train_run = run_dir(tmp_path, "train")
     data = "dataset.exercise=scaption"
-    assert main(["train", "model=dmp", "evaluator=dtw", data, train_run]) == 0
+    assert main(["train", "model=dmp", "evaluator=dtw", data, "dataset.people=0", train_run]) == 0
     assert "model saved to" in capsys.readouterr().out
     model = f"model_path={train_dir / 'model'}"
     eval_dir, eval_run = run_dir(tmp_path, "evaluate")
-    assert main(["evaluate", model, data, eval_run]) == 0
+    assert main(["evaluate", model, data, "dataset.people=0", eval_run]) == 0
     score = float(re.search(r"AUROC correct vs erroneous: (\d\.\d+)", capsys.readouterr().out).group(1))
     assert score > 0.75  # DTW to the nearest therapist demonstration separates the synthetic errors
     with (eval_dir / "evaluations.csv").open() as handle:
@@ -214,7 +214,8 @@ def test_main_job_on_the_quick_preset_writes_every_table_and_figure(tmp_path, ca
     out_dir, run = run_dir(tmp_path, "run")
     assert main(["run", "experiment=quick", run]) == 0
     out = capsys.readouterr().out
-    assert f"report: {out_dir / 'report.md'}" in out and "summary: means over exercises" in out
+    assert f"report: {out_dir / 'report.md'}" in out
+    assert "reproduction: means over exercises" in out and "grading: AUROC, means over exercises" in out
     metrics = json.loads((out_dir / "metrics.json").read_text())
     [(exercise, result)] = metrics["exercises"].items()
     assert exercise == "lateral_raise"
@@ -238,7 +239,14 @@ def test_main_job_on_the_quick_preset_writes_every_table_and_figure(tmp_path, ca
     assert max(v for row in fractions.values() for v in row.values()) <= 1.01
     evaluation = metrics["evaluation"]["lateral_raise"]
     assert set(evaluation) == {"psm_penalty", "dtw", "gmm_likelihood"}
-    assert evaluation["psm_penalty"]["auroc"] >= 0.95
+    assert evaluation["psm_penalty"]["auroc"] >= 0.95  # 0.991 measured
+    # the built-in set names several people: the grading protocols are reported per evaluator
+    protocols = evaluation["psm_penalty"]["protocols"]
+    assert protocols["within"]["mean"] >= 0.98 and protocols["cross"]["mean"] >= 0.90 and protocols["cohort"]["mean"] >= 0.95
+    assert set(protocols["cross"]["by_person"]) == {"therapist", *(f"person_{k:02d}" for k in range(1, 7))}
+    for name in ("dtw", "gmm_likelihood"):
+        assert evaluation[name]["protocols"]["cross"]["mean"] < protocols["cross"]["mean"], name
+    assert set(metrics["summary"]["auroc_cross"]) == {"psm_penalty", "dtw", "gmm_likelihood"}
     for name, entry in evaluation.items():
         assert 0.5 < entry["auroc"] <= 1.0, name
         assert np.isfinite(entry["spread_correct"])

@@ -59,7 +59,7 @@ def test_feedback_keeps_flagged_findings_worst_first():
 
 @pytest.fixture(scope="module")
 def lateral_raise():
-    demos = psmkit.load_dataset("synthetic", exercise="lateral_raise")
+    demos = psmkit.load_dataset("synthetic", exercise="lateral_raise", people=0)  # within the therapist
     return psmkit.train(demos, evaluator={"name": "psm_penalty", "progress": "phase"}), {d.name: d for d in demos}
 
 
@@ -77,10 +77,11 @@ def test_messages_on_known_errors(lateral_raise):
     assert _degrees(first) == pytest.approx(math.degrees(lean.metadata["error_magnitude"]), abs=2.0)
     drift = demos["lateral_raise/therapist/erroneous_path_drift_01"]
     first = evaluator.score(drift).feedback[0]
-    assert "shoulder_flexion" in first and "from 60% of the movement" in first
-    start = demos["lateral_raise/person_01/erroneous_wrong_start_01"]
+    # the plane drifts as s^2: flagged over the last part of the movement
+    assert "shoulder_flexion" in first and re.search(r"from [678]0% of the movement", first)
+    start = demos["lateral_raise/therapist/erroneous_wrong_start_01"]  # in flexion
     first = evaluator.score(start).feedback[0]
-    assert first.startswith("start posture: elbow_flexion")
+    assert first.startswith("start posture: shoulder_flexion")
     assert _degrees(first) == pytest.approx(math.degrees(start.metadata["error_magnitude"]), abs=2.0)
     elbow = demos["lateral_raise/therapist/erroneous_bent_elbow_01"]
     assert "position of elbow_flexion off by" in " ".join(evaluator.score(elbow).feedback)

@@ -349,12 +349,13 @@ def test_evaluator_errors_and_round_trip(demos):
 
 
 def test_auroc_on_the_synthetic_lateral_raise():
-    """Train on the 3 therapist demonstrations, score correct against erroneous.
+    """Train on the 3 therapist demonstrations, score the therapist's own correct against erroneous
+    (people=0: within a person; across people these baselines fall, docs/evaluation.md).
 
     Measured AUROC (roc_auc_score, erroneous positive): 0.83 (distance), 0.87 (nll); the
     thresholds sit below.
     """
-    demos = psmkit.load_dataset("synthetic", exercise="lateral_raise")
+    demos = psmkit.load_dataset("synthetic", exercise="lateral_raise", people=0)
     training = [d for d in demos if d.label == "therapist"]
     tests = [d for d in demos if d.label in ("correct", "erroneous")]
     labels = [d.label == "erroneous" for d in tests]

@@ -35,7 +35,7 @@ def graded():
     registry = psmkit.load_registry()
     out = {}
     for exercise in EXERCISES:
-        demos = psmkit.load_dataset("synthetic", exercise=exercise)
+        demos = psmkit.load_dataset("synthetic", exercise=exercise, people=0)  # within the therapist
         trained = psmkit.train(demos, evaluator=PHASE, registry=registry)
         test = [d for d in demos if d.label in ("correct", "erroneous")]
         out[exercise] = (trained, test, psmkit.evaluate(trained, test))
@@ -54,13 +54,14 @@ def test_defaults_separate_correct_from_erroneous(graded, exercise):
 def test_per_characteristic_penalty_points_to_the_injected_error(graded):
     """The flagged group of highest severity names the injected error.
 
-    Counted over the 48 erroneous demonstrations with these four errors (4
-    exercises x 4 errors x 3): 39 of 48 (81%) with path drift revealed by
-    direction or position; 30 of 48 with path drift by direction alone (its
+    Counted over the therapist's own 16 erroneous demonstrations with these four
+    errors (4 exercises x 4 errors): 12 of 16 with path drift revealed by
+    direction or position; 9 of 16 with path drift by direction alone (its
     position deviation, which grows to 15 degrees at the end, dominates).
-    Misses: 8 of the 12 reduced ranges point to curvature or the
-    acceleration profile (a movement scaled to 70% of the range has 1/0.7 the
-    lateral curvature and normalised acceleration per unit phase).
+    Misses: the 4 reduced ranges point to the acceleration profile (a movement
+    scaled to 70% of the range has 1/0.7 the normalised acceleration per unit
+    phase): along the PSM's phase the range is weak; the anatomical progress
+    names it (tests/test_anatomical_grading.py).
     """
     hits = strict = total = 0
     for trained, test, evaluations in graded.values():
@@ -74,9 +75,9 @@ def test_per_characteristic_penalty_points_to_the_injected_error(graded):
             total += 1
             hits += top in REVEALED_BY[error]
             strict += top == {"path_drift": "direction"}.get(error, top) and top in REVEALED_BY[error]
-    assert total == 48
-    assert hits >= 0.8 * total, f"{hits} of {total}"  # 39 of 48 measured
-    assert strict >= 28  # 30 measured
+    assert total == 16
+    assert hits >= 0.75 * total, f"{hits} of {total}"  # 12 of 16 measured
+    assert strict >= 9  # 9 measured
 
 
 def test_breakdown_curves_and_time(graded):
@@ -95,7 +96,7 @@ def test_breakdown_curves_and_time(graded):
     # The instantaneous penalty is the x-derivative of the group's cumulative weighted basis
     # integral (the mean z): ln(1 + its integral) is the group penalty (on a fine grid: the
     # acceleration profile and effort have sharp features that 101 points resolve to ~20%).
-    training = [d for d in psmkit.load_dataset("synthetic", exercise="lateral_raise") if d.label == "therapist"]
+    training = [d for d in psmkit.load_dataset("synthetic", exercise="lateral_raise", people=0) if d.label == "therapist"]
     fine = psmkit.load_registry().create("evaluator", "psm_penalty", progress="phase", curve_points=2001).fit(training, trained.model)
     evaluation = fine.score(test[0])
     for group, curve in evaluation.curves.items():
