@@ -12,6 +12,8 @@ writes into the run directory:
     One row per scored demonstration.
 ``report.md``
     The same, for a person.
+``report.html``
+    The same as one self-contained page, with a card per graded execution (:mod:`psmkit.html_report`).
 ``models/<exercise>/``
     The trained models (with ``experiment.save_models``).
 """
@@ -28,6 +30,7 @@ import numpy as np
 
 from psmkit.demonstration import Demonstration
 from psmkit.errors import ConfigError
+from psmkit.html_report import HTML_REPORT_FILE, write_html_report
 from psmkit.interfaces import Evaluation
 from psmkit.registry import Registry, load_registry
 from psmkit.report import METRICS_FILE, REPORT_FILE, write_report
@@ -133,6 +136,7 @@ def run_experiment(
     components: dict[str, Any] = {"model": component(config, "model"), "dataset": config.get("dataset")}
     all_rows: list[dict[str, Any]] = []
     all_evaluations: list[Evaluation] = []
+    evaluations_by_exercise: dict[str, list[Evaluation]] = {}
     figures: dict[str, str] = {}
     figure_data: list[tuple[str, Any, Any, Any]] = []
     for exercise, load in groups:
@@ -179,6 +183,7 @@ def run_experiment(
         }
         all_rows.extend(evaluation_rows(evaluations, exercise=exercise))
         all_evaluations.extend(evaluations)
+        evaluations_by_exercise[exercise] = evaluations
     if experiment.get("figures", True):
         figures = _write_figures(
             figure_data, evaluation, output_dir, negative_label, positive_label, experiment.get("feedback_example")
@@ -195,6 +200,7 @@ def run_experiment(
         "evaluation": evaluation,
         "summary": _summary(reproduction, evaluation),
         "figures": figures,
+        "files": {"report": REPORT_FILE, "report_html": HTML_REPORT_FILE},
         "timings_s": {"total": time.perf_counter() - started},
     }
     from psmkit import __version__
@@ -203,6 +209,7 @@ def run_experiment(
     (output_dir / METRICS_FILE).write_text(json.dumps(metrics, indent=2))
     write_evaluations(all_evaluations, output_dir, rows=all_rows)
     write_report(metrics, all_rows, output_dir / REPORT_FILE)
+    write_html_report(metrics, evaluations_by_exercise, figures, output_dir)
     return metrics
 
 
