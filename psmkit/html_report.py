@@ -28,6 +28,7 @@ from psmkit.interfaces import Evaluation, PenaltyCurve
 
 __all__ = ["write_html_report", "HTML_REPORT_FILE", "TEMPLATE"]
 
+#: The report's file name in the run directory (beside ``report.md``).
 HTML_REPORT_FILE = "report.html"
 #: The template, in the package's ``templates`` folder.
 TEMPLATE = "report.html.j2"
