@@ -55,6 +55,7 @@ nav:
           - psmkit.experiments: reference/experiments.md
           - psmkit.results: reference/results.md
           - psmkit.report: reference/report.md
+          - psmkit.html_report: reference/html_report.md
           - psmkit.figures: reference/figures.md
           - psmkit.cli: reference/cli.md
 plugins:
@@ -96,6 +97,7 @@ plugins:
                     - psmkit.job
                     - psmkit.results
                     - psmkit.report
+                    - psmkit.html_report
                     - psmkit_plugins.dmp
                     - psmkit_plugins.gmm
                     - psmkit_plugins.dtw
