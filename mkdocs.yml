@@ -56,6 +56,7 @@ nav:
           - psmkit.experiments: reference/experiments.md
           - psmkit.results: reference/results.md
           - psmkit.report: reference/report.md
+          - psmkit.html_report: reference/html_report.md
           - psmkit.figures: reference/figures.md
           - psmkit.cli: reference/cli.md
           - psmkit.testing: reference/testing.md
@@ -100,6 +101,7 @@ plugins:
                     - psmkit.report
                     - psmkit.testing
                     - psmkit_pytest
+                    - psmkit.html_report
                     - psmkit_plugins.dmp
                     - psmkit_plugins.gmm
                     - psmkit_plugins.dtw
