@@ -52,6 +52,7 @@ from psmkit.interfaces import (
     check_learner_support,
 )
 from psmkit.registry import Registry, load_registry
+from psmkit.streaming import StreamingGrader, StreamMessage, StreamState, stream
 
 try:
     __version__ = version("psmkit")
@@ -70,6 +71,10 @@ __all__ = [
     "train",
     "training_set",
     "split_training",
+    "stream",
+    "StreamingGrader",
+    "StreamState",
+    "StreamMessage",
     "Demonstration",
     "Trajectory",
     "check_demonstration_set",

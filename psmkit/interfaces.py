@@ -36,6 +36,7 @@ from psmkit.errors import ConfigError, UnsupportedError
 if TYPE_CHECKING:
     from psmkit.phase import PhaseProfile
     from psmkit.registry import Registry
+    from psmkit.streaming import StreamingGrader
 
 __all__ = [
     "Controller",
@@ -671,6 +672,31 @@ class Evaluator(_Named, ABC):
     def score_many(self, demos: Sequence[Demonstration]) -> list[Evaluation]:
         """Score several demonstrations."""
         return [self.score(demo) for demo in demos]
+
+    def stream(
+        self,
+        *,
+        name: str = "stream",
+        label: str = "unlabelled",
+        metadata: dict[str, Any] | None = None,
+        smoothing_window_s: float = 0.1,
+    ) -> StreamingGrader:
+        """A grader that scores one new execution sample by sample, while it is under way.
+
+        Returns a :class:`psmkit.streaming.StreamingGrader`, whose ``finish()`` equals
+        :meth:`score` of the whole recording; the keywords are that recording's
+        :class:`~psmkit.Demonstration` fields. Default: refused, for evaluators that can
+        only grade a whole recording.
+
+        Raises
+        ------
+        UnsupportedError
+            Naming the evaluator.
+        """
+        raise UnsupportedError(
+            f"evaluator {self.name!r} cannot grade while the movement is under way (it has no stream()); "
+            "grade the whole recording with score() or psmkit.evaluate"
+        )
 
     @abstractmethod
     def to_data(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

@@ -716,6 +716,32 @@ class PSMPenalty(psmkit.Evaluator):
             messages.insert(0, "did not move along the prescribed movement (the phase never advanced)")
         return psmkit.Evaluation(demo.name, demo.label, total, breakdown, curves, messages)
 
+    def stream(
+        self,
+        *,
+        name: str = "stream",
+        label: str = "unlabelled",
+        metadata: Mapping[str, Any] | None = None,
+        smoothing_window_s: float = 0.1,
+        settle_fraction: float = 0.1,
+        settle_progress: float = 0.1,
+    ) -> psmkit.streaming.StreamingGrader:
+        """Grade one new execution sample by sample (``progress: anatomical`` only).
+
+        A :class:`psmkit_plugins.psm.streaming.PSMStreamingGrader`: causal running
+        penalties and messages per sample, and ``finish()`` equal to :meth:`score` of the
+        whole recording. ``settle_fraction`` and ``settle_progress`` say when the movement
+        counts as ended (its speed under that fraction of its peak, past that progress).
+        """
+        if not self._fitted:
+            raise ConfigError("psm_penalty is used before fit(): train a model with it or call fit(demos, model)")
+        from psmkit_plugins.psm.streaming import PSMStreamingGrader
+
+        return PSMStreamingGrader(
+            self, name=name, label=label, metadata=metadata, smoothing_window_s=smoothing_window_s,
+            settle_fraction=settle_fraction, settle_progress=settle_progress,
+        )
+
     def _curves(self, demo: psmkit.Demonstration, domain: tuple[float, float], skip: set[int]) -> dict[str, psmkit.PenaltyCurve]:
         """Instantaneous penalty per group on a phase grid across ``domain``.
 

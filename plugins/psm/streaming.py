@@ -1,0 +1,727 @@
+"""``psm_penalty`` while the patient moves: the anatomical grade, sample by sample.
+
+:class:`PSMStreamingGrader` is what ``PSMPenalty.stream()`` (and so
+:func:`psmkit.stream`) returns for the default ``progress: anatomical``. Each
+``update`` costs the same whatever the length of the recording: the reference
+tables were tabulated at fit, each distributed basis keeps its running
+integral, and only the segment the progress is in is updated.
+
+Per sample, causally
+--------------------
+1. **Smoothing.** The joint angles' value at the newest sample is the end point of
+   a least-squares quadratic over the last ``smoothing_window_s`` (0.1 s, the
+   offline window; :class:`psmkit.streaming.CausalSmoother`): no lag for a
+   locally quadratic movement, about 0.5 of the raw noise at 300 Hz.
+2. **Angles.** The ISB humerothoracic angles of that pose (scalar formulas of
+   :func:`psmkit.anatomy.humerothoracic`, unwrapped against the previous sample).
+3. **Progress.** The running maximum of the main angle's change from the start
+   (the mean of the first 3 samples, :data:`psmkit.anatomy.START_SAMPLES`) over
+   the reference range, never below 0. Offline the progress is the isotonic fit
+   of the whole series; the running maximum is its causal counterpart (equal
+   for a monotone movement; over a fall-back it holds the peak where the
+   isotonic fit pools). For a rotation the sign is that of the larger excursion
+   *so far*; when it flips (early, on small excursions) the integrals are
+   rebuilt from the buffer.
+4. **Distributed families** (trunk lean, plane of elevation, elbow change and
+   flexion, elevation hold, axial change, rhythm): the characteristic at the new
+   sample against the reference table at the new progress; the integral of the
+   squared deviation over ``[previous progress, progress]`` (exact for a deviation
+   linear between samples) is added to the basis of that segment, split at a cut
+   point. The rhythm (the fraction of the duration spent before each progress)
+   needs the whole duration, unknown while moving: it is judged with the
+   duration at which the reference would be where the movement is
+   (``T = elapsed / r_ref(progress)``), keeping three running integrals per segment
+   so that the past is rescaled in O(1).
+5. **Scalars.** The start angles once the first 3 samples are in; the lean peak
+   (its running maximum, a lower bound of the final one); the tempo as a lower
+   bound (counted once longer than the reference's).
+
+The movement's end
+------------------
+A shortfall of range can only be known once the movement stops. The movement
+counts as **settled** once its progress exceeds ``settle_progress`` (0.1) and
+the main angle's speed (the causal fit's slope) falls under ``settle_fraction``
+(0.1) of its running peak; it moves again above twice that. While settled it is
+graded as ending here, as the offline grade ends it: the range of motion is
+judged, the rhythm uses the elapsed time, the tempo counts both ways, and every
+distributed characteristic rests at its last value up to the end of the
+reference's range. For a minimum-jerk movement a speed of 10 % of the peak comes
+at 91 % of the movement's time with 99.4 % of its range done, so the range is
+known to within 1 % about 5 % of the movement's time before it ends.
+
+Running penalties, thresholds and messages
+------------------------------------------
+The running penalty of a group is the offline formula over what is known: the
+integrals over the part of the path covered so far (each is a lower bound of
+the final one while moving), the scalars known so far, each undecided basis
+counted as 0. A group in ``feedback_groups`` fires a message when its running
+penalty exceeds the offline threshold, once per movement and at most
+``max_messages`` in all, worded by the family as offline (the worst basis so
+far, the part of the movement from the instantaneous penalty so far).
+
+Lag: the progress and the characteristics have the smoother's (none for a
+locally quadratic signal); a distributed group's penalty lags by nothing but
+its own build-up (it fires when the deviation so far is large enough); the
+range waits for the movement to slow to ``settle_fraction`` of its peak speed.
+
+Supported: ``progress: anatomical`` with the anatomical families of
+:mod:`psmkit_plugins.anatomy`. The PSM's phase (``progress: phase``) needs the
+PSM's expert-curve fit of the whole recording and is refused, as is a family
+without a causal form here.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import types
+import warnings
+from typing import Any
+
+import numpy as np
+
+import psmkit
+from psmkit.anatomy import START_SAMPLES
+from psmkit.demonstration import MIN_SAMPLES
+from psmkit.errors import ConfigError, UnsupportedError
+from psmkit.feedback import Finding, flagged_interval, message
+from psmkit.streaming import (
+    CausalSmoother,
+    StreamingGrader,
+    StreamMessage,
+    StreamState,
+    savgol_rows,
+)
+
+__all__ = ["PSMStreamingGrader", "pose_angles", "DISTRIBUTED_FAMILIES", "SCALAR_FAMILIES"]
+
+#: Distributed families with a causal per-sample form, and what they read.
+DISTRIBUTED_FAMILIES: dict[str, str] = {
+    "trunk_lean": "the signal's change from the start",
+    "plane_of_elevation": "the plane of elevation, weighted by plane_weight(elevation)",
+    "elbow_change": "the elbow angle's change from the start",
+    "elevation_hold": "the elevation",
+    "axial_change": "the axial rotation's change from the start",
+    "elbow_flexion": "the elbow angle",
+    "rhythm": "the elapsed fraction of the duration",
+}
+#: Scalar families with a causal form, and when they are known.
+SCALAR_FAMILIES: dict[str, str] = {
+    "anatomical_range": "once the movement has settled",
+    "lean_peak": "always (the running maximum, a lower bound)",
+    "tempo": "a lower bound while moving, both ways once settled",
+    "start_angles": "after the first START_SAMPLES samples",
+}
+
+_ELEVATION, _PLANE, _AXIAL, _ELBOW = range(4)
+_ANGLE_OF = {"elevation_hold": (_ELEVATION, False), "plane_of_elevation": (_PLANE, False),
+             "elbow_change": (_ELBOW, True), "axial_change": (_AXIAL, True), "elbow_flexion": (_ELBOW, False)}
+_SIN_FULL = math.sin(math.pi / 4)  # psmkit.anatomy.plane_weight's full_at
+_TWO_PI = 2.0 * math.pi
+_LEAN = ("trunk_lean_sagittal", "trunk_lean_frontal")
+#: Smallest reference rhythm at which the duration is estimated (earlier the rhythm counts 0).
+_RHYTHM_FLOOR = 0.1
+
+
+def pose_angles(q1: float, q2: float, q3: float, q4: float) -> tuple[float, float, float, float]:
+    """The humerothoracic angles of one pose: ``(elevation, plane, axial, elbow)`` [rad].
+
+    The formulas of :func:`psmkit.anatomy.humerothoracic` for one sample in plain floats
+    (a few microseconds instead of numpy's per-call overhead); ``plane`` and ``axial`` are
+    wrapped to ``(-pi, pi]`` (unwrap them along the stream).
+    """
+    c1, s1, c2, s2 = math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2)
+    d0, d1, d2 = s2, s1 * c2, -c1 * c2
+    e0, e1, e2 = c2, -s1 * s2, c1 * s2
+    n0, n1, n2 = d1 * e2 - d2 * e1, d2 * e0 - d0 * e2, d0 * e1 - d1 * e0
+    c3, s3, c4, s4 = math.cos(q3), math.sin(q3), math.cos(q4), math.sin(q4)
+    r0, r1, r2 = c3 * e0 + s3 * n0, c3 * e1 + s3 * n1, c3 * e2 + s3 * n2
+    w0, w1, w2 = c4 * d0 + s4 * r0, c4 * d1 + s4 * r1, c4 * d2 + s4 * r2
+    elevation = math.acos(min(1.0, max(-1.0, -d2)))
+    plane = math.atan2(d0, d1)
+    # the neutral forward axis carried by the minimal swing from hanging (0, 0, -1) to d
+    k = d0 / max(1.0 - d2, 1e-9)
+    f0, f1, f2 = 1.0 - k * d0, -k * d1, -k * (d2 - 1.0)
+    m0, m1, m2 = d1 * f2 - d2 * f1, d2 * f0 - d0 * f2, d0 * f1 - d1 * f0
+    along = w0 * d0 + w1 * d1 + w2 * d2
+    a0, a1, a2 = w0 - along * d0, w1 - along * d1, w2 - along * d2
+    axial = math.atan2(a0 * m0 + a1 * m1 + a2 * m2, a0 * f0 + a1 * f1 + a2 * f2)
+    elbow = math.acos(min(1.0, max(-1.0, along)))
+    return elevation, plane, axial, elbow
+
+
+def _unwrapped(value: float, previous: float) -> float:
+    """``value`` shifted by a multiple of 2 pi to lie within pi of ``previous`` (as numpy.unwrap)."""
+    step = value - previous
+    if -math.pi <= step <= math.pi:
+        return value
+    return value - _TWO_PI * math.floor((step + math.pi) / _TWO_PI)
+
+
+class _Table:
+    """A reference table ``d(x)`` on a uniform grid, with its running integrals of ``d`` and ``d^2``."""
+
+    def __init__(self, grid: np.ndarray, values: np.ndarray) -> None:
+        self.x0 = float(grid[0])
+        self.h = float(grid[1] - grid[0])
+        self.inv = 1.0 / self.h
+        self.last = grid.size - 2
+        self.v = [float(v) for v in values]
+        d0, d1 = values[:-1], values[1:]
+        self.c1 = [0.0, *np.cumsum(self.h * (d0 + d1) / 2.0).tolist()]
+        self.c2 = [0.0, *np.cumsum(self.h * (d0 * d0 + d0 * d1 + d1 * d1) / 3.0).tolist()]
+
+    def at(self, x: float) -> float:
+        """``numpy.interp(x, grid, values)``."""
+        u = (x - self.x0) * self.inv
+        i = int(u) if u > 0.0 else 0
+        if i > self.last:
+            return self.v[-1]
+        f = u - i if u > 0.0 else 0.0
+        if f > 1.0:
+            f = 1.0
+        return self.v[i] + f * (self.v[i + 1] - self.v[i])
+
+    def moments(self, x: float) -> tuple[float, float]:
+        """``(integral of d, integral of d^2)`` from the grid's start to ``x``."""
+        u = (x - self.x0) * self.inv
+        i = min(max(int(u), 0), self.last)
+        a = self.v[i]
+        b = self.at(x)
+        span = x - (self.x0 + i * self.h)
+        return self.c1[i] + span * (a + b) / 2.0, self.c2[i] + span * (a * a + a * b + b * b) / 3.0
+
+
+class PSMStreamingGrader(StreamingGrader):
+    """Streaming grade of a fitted anatomical ``psm_penalty`` (see the module docstring).
+
+    Parameters
+    ----------
+    evaluator : PSMPenalty
+        Fitted, with ``progress: anatomical``.
+    settle_fraction : float
+        The movement counts as settled below this fraction of its peak speed (0.1).
+    settle_progress : float
+        ... once its progress has passed this (0.1): the rest before it starts is not an end.
+    name, label, metadata, smoothing_window_s
+        The recording's fields (see :class:`psmkit.streaming.StreamingGrader`); the window
+        is also that of the smoothing.
+    """
+
+    def __init__(
+        self,
+        evaluator: Any,
+        *,
+        settle_fraction: float = 0.1,
+        settle_progress: float = 0.1,
+        **fields: Any,
+    ) -> None:
+        if not evaluator.anatomical:
+            raise UnsupportedError(
+                "psm_penalty with progress: phase cannot grade while the movement is under way: the PSM's "
+                "phase and characteristics come from a fit of the whole recording; stream with progress: anatomical"
+            )
+        if not 0.0 < settle_fraction < 0.5:
+            raise ConfigError(f"psm_penalty stream: settle_fraction must lie in (0, 0.5), got {settle_fraction}")
+        super().__init__(evaluator, evaluator.joint_names, **fields)
+        self.settle_fraction = float(settle_fraction)
+        self.settle_progress = float(settle_progress)
+        options = evaluator.options
+        space = evaluator.space
+        families = evaluator.families
+        self._motion = space.motion
+        self._main_angle = _ELEVATION if self._motion == "elevation" else _AXIAL
+        self._reference_range = float(space.reference_range)
+        self._cuts = [float(c) for c in space.cut_points]
+        self._n_segments = len(self._cuts) - 1
+        self._widths = [b - a for a, b in zip(self._cuts[:-1], self._cuts[1:])]
+        self._aggregation = options["aggregation"]
+        self.groups = tuple(options["groups"])
+        self.thresholds = dict(evaluator.thresholds)
+        self._feedback_groups = set(options["feedback_groups"])
+        self._max_messages = int(options["max_messages"])
+        # distributed characteristics (keys)
+        self._key_kind: list[tuple[str, Any, bool]] = []  # (kind, what, change)
+        self._tables: list[_Table] = []
+        for key, (source, characteristic, _dim) in enumerate(evaluator.keys):
+            family = families[source] if source >= 0 else None
+            if family is None or family.name not in DISTRIBUTED_FAMILIES:
+                what = "the model's characteristic " + characteristic if family is None else f"family {family.name!r}"
+                raise UnsupportedError(
+                    f"psm_penalty stream: {what} has no causal per-sample form (streamable families: "
+                    f"{sorted(DISTRIBUTED_FAMILIES)} and {sorted(SCALAR_FAMILIES)})"
+                )
+            if family.name == "trunk_lean":
+                self._key_kind.append(("signal", characteristic, True))
+            elif family.name == "rhythm":
+                self._key_kind.append(("rhythm", None, False))
+            else:
+                angle, change = _ANGLE_OF[family.name]
+                self._key_kind.append(("angle", angle, change))
+            self._tables.append(_Table(evaluator.grid, evaluator.tables[key]))
+        self._key_source = [source for source, _, _ in evaluator.keys]
+        self._weighted = [families[s].name == "plane_of_elevation" for s in self._key_source]
+        self._any_weighted = any(self._weighted)
+        self._rhythm_key = next((j for j, (kind, _, _) in enumerate(self._key_kind) if kind == "rhythm"), None)
+        # bases
+        entries = evaluator.entries
+        self._entries = entries
+        self._scale = [float(s) for s in evaluator.scale]
+        self._group_names = list(evaluator.group_names)
+        self._members = [[i for i, e in enumerate(entries) if e.group == g] for g in self._group_names]
+        self._base_index: dict[tuple[int, int], int] = {}
+        self._scalars: list[tuple[int, str, Any, float]] = []  # (entry, kind, family, desired)
+        scalar_entries = [e for e in entries if e.key < 0]
+        for i, entry in enumerate(entries):
+            if entry.key >= 0:
+                self._base_index[(entry.key, entry.segment)] = i
+                continue
+            family = families[entry.source]
+            if family.name not in SCALAR_FAMILIES:
+                raise UnsupportedError(
+                    f"psm_penalty stream: family {family.name!r} has no causal form (streamable scalar families: "
+                    f"{sorted(SCALAR_FAMILIES)})"
+                )
+            desired = float(evaluator.scalar_means[scalar_entries.index(entry)])
+            self._scalars.append((i, family.name, family, desired))
+        self._scalar_basis = {i: evaluator._entry_basis(entries[i]) for i, *_ in self._scalars}
+        self._distributed_count = [sum(1 for i in m if entries[i].key >= 0) for m in self._members]
+        self._group_keys = [sorted({entries[i].key for i in m if entries[i].key >= 0}) for m in self._members]
+        self._smoother = CausalSmoother(self.smoothing_window_s, order=2)
+        self._capacity = 0
+        self._skip: set[int] = set()
+        self._key_skip = [False] * len(self._key_kind)
+        self._direction = False
+        self._committed = 0  # samples whose offline smoothing is final
+        self._window = 0  # the offline smoothing window [samples], known from the second sample
+        self._start: list[float] | None = None
+        self._signal_start: dict[str, float] | None = None
+        self._sign = 1.0
+        self._excursion = [0.0, 0.0]
+        self._lean_max = 0.0
+        self._peak_speed = 0.0
+        self._settled = False
+        self._x_now = 0.0
+        self._reset()
+
+    # -- state ----------------------------------------------------------------------------
+    def _reset(self) -> None:
+        """Forget what was integrated along the progress (kept: the buffered samples and angles)."""
+        K, S = len(self._key_kind), self._n_segments
+        self._x = 0.0
+        self._max_change = 0.0
+        self._acc = [[0.0] * S for _ in range(K)]
+        self._rhythm_acc = [[0.0, 0.0, 0.0] for _ in range(S)]
+        self._worst = [[(-1.0, 0.0, 0.0)] * S for _ in range(K)]
+        self._prev: list[tuple[float, float, float]] | None = None  # per key (deviation, value, desired)
+        self._prev_tau = 0.0
+        self._prev_r = 0.0
+        self._dirty: set[int] = set(range(S))
+        self._z = [math.nan if e.source in self._skip else 0.0 for e in self._entries]
+
+    def _ensure(self, n: int) -> None:
+        if n <= self._capacity:
+            return
+        capacity = max(256, 2 * self._capacity, n)
+        angles = np.zeros((capacity, 4))
+        main_now, speed, x = np.zeros(capacity), np.zeros(capacity), np.zeros(capacity)
+        density = np.zeros((capacity, len(self._group_names)))
+        if self._capacity:
+            angles[: self._capacity] = self._angles
+            main_now[: self._capacity] = self._main_now
+            speed[: self._capacity] = self._speed
+            x[: self._capacity] = self._x_history
+            density[: self._capacity] = self._density
+        self._angles, self._main_now, self._speed, self._x_history, self._density = angles, main_now, speed, x, density
+        self._capacity = capacity
+
+    def _first(self) -> None:
+        """Which families the stream's signals allow (fixed by the first sample)."""
+        demo = types.SimpleNamespace(signals=dict.fromkeys(self._signals or {}))
+        families = self.evaluator.families
+        self._skip = set()
+        for source in sorted({e.source for e in self._entries}):
+            lacking = families[source].missing_signals(demo)
+            if lacking:
+                self._skip.add(source)
+                warnings.warn(
+                    f"psm_penalty stream {self.name!r}: the stream lacks the signal(s) {lacking}; the "
+                    f"{families[source].name!r} bases are left out of its penalty",
+                    stacklevel=4,
+                )
+        self._key_skip = [s in self._skip for s in self._key_source]
+        self._direction = all(s in (self._signals or {}) for s in _LEAN)
+        self._reset()
+
+    # -- one sample -----------------------------------------------------------------------
+    def _step(self, k: int) -> StreamState:
+        if k == 0:
+            self._first()
+        elif k == 1:
+            dt = float(self._t[1] - self._t[0])
+            self._smoother.start(dt)
+            # the offline window (psmkit.smoothing.derivatives, polyorder 3)
+            self._window = max(int(round(self.smoothing_window_s / dt)) | 1, 5)
+        self._ensure(k + 1)
+        t = float(self._t[k])
+        tau = t - float(self._t[0])
+        # the present, without lag: the end point of a quadratic over the last window
+        value, slope = self._smoother.weights(k + 1)
+        q_now = (value @ self._q[k + 1 - value.size : k + 1]).tolist()
+        self._main_now[k] = self._main_of(q_now, k)
+        dt = self._smoother.dt
+        full = dt is not None and value.size == self._smoother.n_window  # fewer samples: too noisy a slope
+        self._speed[k] = float(slope @ self._main_now[k + 1 - value.size : k + 1]) / dt if full else 0.0
+        if k >= START_SAMPLES - 1 and self._signal_start is None:
+            self._signal_start = {s: float(np.mean(v[:START_SAMPLES])) for s, v in (self._signals or {}).items()}
+        # the offline smoothing of the samples whose window is complete
+        n = self._window
+        if n and k == n - 1:
+            start, centre, _ = savgol_rows(n, 3)
+            poses = np.vstack([start @ self._q[:n], centre @ self._q[:n]])
+            for c, pose in enumerate(poses.tolist()):
+                self._commit(c, pose)
+        elif n and k >= n:
+            _, centre, _ = savgol_rows(n, 3)
+            self._commit(k - n // 2, (centre @ self._q[k + 1 - n : k + 1]).tolist())
+        # has the movement come to rest here?
+        if self._start is not None:
+            change = self._sign * (float(self._main_now[k]) - self._start[self._main_angle])
+            self._x_now = max(self._x_now, self._x, change / self._reference_range)
+        speed = self._sign * float(self._speed[k])
+        self._peak_speed = max(self._peak_speed, speed)
+        was_settled = self._settled
+        if self._settled:
+            self._settled = speed <= 2.0 * self.settle_fraction * self._peak_speed
+        else:
+            self._settled = (self._committed > 0 and self._x_now >= self.settle_progress
+                             and speed < self.settle_fraction * self._peak_speed)
+        if self._settled or was_settled:
+            self._dirty.update(range(self._segment(self._x), self._n_segments))
+        self._lean(k)
+        if not self._committed or self._start is None:
+            penalty, breakdown = self._aggregate()
+            return StreamState(t, k, self._x_now, penalty, breakdown, {}, [], self._settled)
+        self._bases(k, tau)
+        penalty, breakdown = self._aggregate()
+        c = self._committed - 1
+        shown = {g: float(self._density[c, i]) for i, g in enumerate(self._group_names) if self._distributed_count[i]}
+        messages = self._fire(k, t, breakdown)
+        return StreamState(t, k, self._x_now, penalty, breakdown, shown, messages, self._settled)
+
+    def _main_of(self, pose: list[float], k: int) -> float:
+        """The main angle of a pose (unwrapped against the present estimate of sample k - 1)."""
+        if self._main_angle == _ELEVATION:
+            return math.acos(min(1.0, max(-1.0, math.cos(pose[0]) * math.cos(pose[1]))))
+        axial = pose_angles(*pose)[_AXIAL]
+        return _unwrapped(axial, float(self._main_now[k - 1])) if k else axial
+
+    def _commit(self, c: int, pose: list[float]) -> None:
+        """Sample c's offline-smoothed pose is known: its angles, progress and integrals."""
+        elevation, plane, axial, elbow = pose_angles(*pose)
+        if c:
+            plane = _unwrapped(plane, float(self._angles[c - 1, _PLANE]))
+            axial = _unwrapped(axial, float(self._angles[c - 1, _AXIAL]))
+        self._angles[c] = (elevation, plane, axial, elbow)
+        self._committed = c + 1
+        if c < START_SAMPLES - 1:
+            return
+        if c == START_SAMPLES - 1:
+            self._start = self._angles[:START_SAMPLES].mean(axis=0).tolist()
+        if self._motion == "rotation":
+            change = float(self._angles[c, _AXIAL]) - self._start[_AXIAL]
+            up, down = max(self._excursion[0], change), max(self._excursion[1], -change)
+            self._excursion = [up, down]
+            sign = 1.0 if up >= down else -1.0
+            if sign != self._sign:  # the larger excursion so far changed side: integrate again
+                self._sign = sign
+                self._reset()
+                for j in range(START_SAMPLES - 1, c):
+                    self._advance(j)
+        self._advance(c)
+
+    def _values(self, c: int, angles: list[float]) -> list[float]:
+        values = []
+        for j, (kind, what, change) in enumerate(self._key_kind):
+            if self._key_skip[j] or kind == "rhythm":
+                values.append(0.0)  # (the rhythm is handled on its own)
+            elif kind == "angle":
+                values.append(angles[what] - (self._start[what] if change else 0.0))
+            else:
+                values.append(float(self._signals[what][c]) - self._signal_start[what])
+        return values
+
+    def _segment(self, x: float) -> int:
+        return min(max(bisect.bisect_right(self._cuts, x) - 1, 0), self._n_segments - 1)
+
+    def _advance(self, c: int) -> None:
+        """Integrate committed sample c along the progress."""
+        angles = self._angles[c].tolist()
+        change = self._sign * (angles[self._main_angle] - self._start[self._main_angle])
+        if change > self._max_change:
+            self._max_change = change
+        x0 = self._x
+        x1 = max(x0, change / self._reference_range, 0.0)
+        self._x = x1
+        values = self._values(c, angles)
+        self._weight = 1.0
+        if self._any_weighted:
+            self._weight = min(1.0, math.sin(min(max(angles[_ELEVATION], 0.0), math.pi)) / _SIN_FULL)
+        current = []
+        segment = self._segment(x1)
+        dirty = self._dirty
+        dirty.add(segment)
+        for j, table in enumerate(self._tables):
+            if j == self._rhythm_key or self._key_skip[j]:
+                current.append((0.0, 0.0, 0.0))
+                continue
+            desired = table.at(x1)
+            own = values[j]
+            deviation = (own - desired) * self._weight if self._weighted[j] else own - desired
+            current.append((deviation, own, desired))
+            if self._prev is not None and x1 > x0:
+                self._integrate(j, x0, x1, self._prev[j][0], deviation, dirty)
+            worst = self._worst[j][segment]
+            if abs(deviation) > worst[0]:
+                self._worst[j][segment] = (abs(deviation), own, desired)
+        rhythm = self._rhythm_step(x0, x1, float(self._t[c] - self._t[0]), dirty)
+        self._prev = current
+        self._x_history[c] = x1
+        for g, value in enumerate(self._instantaneous(segment, current, rhythm)):
+            self._density[c, g] = value
+
+    def _integrate(self, j: int, x0: float, x1: float, d0: float, d1: float, dirty: set[int]) -> None:
+        """Add ``integral of dev^2`` over ``[x0, x1]`` (dev linear from d0 to d1) to key j's segments."""
+        s0, s1 = self._segment(x0), self._segment(x1)
+        acc = self._acc[j]
+        if s0 == s1:
+            acc[s0] += (x1 - x0) * (d0 * d0 + d0 * d1 + d1 * d1) / 3.0
+            return
+        a, da = x0, d0
+        for s in range(s0, s1 + 1):
+            if s < s1:
+                b = self._cuts[s + 1]
+                db = d0 + (d1 - d0) * (b - x0) / (x1 - x0)
+            else:
+                b, db = x1, d1
+            acc[s] += (b - a) * (da * da + da * db + db * db) / 3.0
+            dirty.add(s)
+            a, da = b, db
+
+    def _rhythm_step(self, x0: float, x1: float, tau: float, dirty: set[int]) -> float | None:
+        """Add the rhythm's three integrals over ``[x0, x1]``; its deviation at x1 (None without one)."""
+        j = self._rhythm_key
+        if j is None or self._key_skip[j]:
+            return None
+        r1 = self._tables[j].at(x1)
+        if self._prev is not None and x1 > x0:
+            t0, r0 = self._prev_tau, self._prev_r
+            s0, s1 = self._segment(x0), self._segment(x1)
+            a, ta, ra = x0, t0, r0
+            for s in range(s0, s1 + 1):
+                if s < s1:
+                    b = self._cuts[s + 1]
+                    f = (b - x0) / (x1 - x0)
+                    tb, rb = t0 + (tau - t0) * f, r0 + (r1 - r0) * f
+                else:
+                    b, tb, rb = x1, tau, r1
+                h = b - a
+                acc = self._rhythm_acc[s]
+                acc[0] += h * (ta * ta + ta * tb + tb * tb) / 3.0
+                acc[1] += h * (2.0 * ta * ra + ta * rb + tb * ra + 2.0 * tb * rb) / 6.0
+                acc[2] += h * (ra * ra + ra * rb + rb * rb) / 3.0
+                dirty.add(s)
+                a, ta, ra = b, tb, rb
+        self._prev_tau, self._prev_r = tau, r1
+        duration = self._duration(x1, tau, tau)
+        if not duration:
+            return 0.0
+        own = tau / duration
+        worst = self._worst[j][self._segment(x1)]
+        if abs(own - r1) > worst[0]:
+            self._worst[j][self._segment(x1)] = (abs(own - r1), own, r1)
+        return own - r1
+
+    def _duration(self, x: float, tau_committed: float, tau_now: float) -> float | None:
+        """The duration the rhythm is judged with: the elapsed time once settled, else the duration at
+        which the reference would be where the movement is; None while that is unknown."""
+        if self._settled:
+            return tau_now
+        r = self._tables[self._rhythm_key].at(x)
+        if r >= _RHYTHM_FLOOR and x >= self.settle_progress and tau_committed > 0:
+            return tau_committed / r
+        return None
+
+    # -- the running penalty --------------------------------------------------------------
+    def _bases(self, k: int, tau: float) -> None:
+        """Every basis's ``z`` from the integrals so far (a settled movement rests up to the end)."""
+        settled = self._settled
+        x = self._x
+        segment = self._segment(x)
+        c = self._committed - 1
+        if settled and self._prev is not None:
+            held = [own for _, own, _ in self._prev]
+            weight = self._weight
+        for j in range(len(self._tables)):
+            if self._key_skip[j] or j == self._rhythm_key:
+                continue
+            for s in self._dirty:
+                extra = self._extension(j, s, x, held[j], weight) if settled and s >= segment else 0.0
+                index = self._base_index[(j, s)]
+                self._z[index] = self._scale[index] * (self._acc[j][s] + extra) / self._widths[s]
+        self._dirty = set()
+        j = self._rhythm_key
+        if j is not None and not self._key_skip[j]:
+            duration = self._duration(x, float(self._t[c] - self._t[0]), tau)
+            for s in range(self._n_segments):
+                index = self._base_index[(j, s)]
+                if not duration:
+                    self._z[index] = 0.0
+                    continue
+                A, B, C = self._rhythm_acc[s]
+                integral = max(A / (duration * duration) - 2.0 * B / duration + C, 0.0)
+                if settled and s >= segment:
+                    integral += self._extension(j, s, x, 1.0, 1.0)
+                self._z[index] = self._scale[index] * integral / self._widths[s]
+        for index, kind, family, desired in self._scalars:
+            if math.isnan(self._z[index]):
+                continue
+            own = self._scalar_value(k, kind, self._entries[index], tau)
+            if own is None:
+                self._z[index] = 0.0
+                continue
+            deviation = family.deviation(self._scalar_basis[index], self.evaluator.space, None, None, own, desired)
+            if kind == "tempo" and not settled and deviation < 0:
+                deviation = 0.0  # shorter so far is not yet shorter
+            self._z[index] = self._scale[index] * deviation * deviation
+
+    def _extension(self, j: int, s: int, x: float, own: float, weight: float) -> float:
+        """``integral of dev^2`` over segment s beyond progress x, the characteristic held at ``own``."""
+        low = max(x, self._cuts[s])
+        high = self._cuts[s + 1] if s < self._n_segments - 1 else max(1.0, x)
+        if high <= low:
+            return 0.0
+        table = self._tables[j]
+        a1, a2 = table.moments(low)
+        b1, b2 = table.moments(high)
+        w = weight if self._weighted[j] else 1.0
+        return w * w * (own * own * (high - low) - 2.0 * own * (b1 - a1) + (b2 - a2))
+
+    def _tail_change(self, k: int) -> float:
+        """The largest main-angle change among the samples the offline smoothing has not committed:
+        the end of the window's fit, as the offline smoothing has them if the recording ends here."""
+        n = self._window
+        if not n or k + 1 < n:
+            return self._max_change
+        _, _, end = savgol_rows(n, 3)
+        largest = self._max_change
+        start = self._start[self._main_angle]
+        previous = float(self._angles[self._committed - 1, self._main_angle])
+        for pose in (end @ self._q[k + 1 - n : k + 1]).tolist():
+            if self._main_angle == _ELEVATION:
+                main = math.acos(min(1.0, max(-1.0, math.cos(pose[0]) * math.cos(pose[1]))))
+            else:
+                main = previous = _unwrapped(pose_angles(*pose)[_AXIAL], previous)
+            largest = max(largest, self._sign * (main - start))
+        return largest
+
+    def _lean(self, k: int) -> None:
+        """The running maximum of the lean's size (raw signals, as offline)."""
+        if self._signal_start is None:
+            return
+        signals = self._signals or {}
+        if self._direction:
+            a, b = (float(signals[s][k]) - self._signal_start[s] for s in _LEAN)
+            lean = math.hypot(a, b)
+        elif "trunk_tilt" in signals:
+            lean = abs(float(signals["trunk_tilt"][k]) - self._signal_start["trunk_tilt"])
+        else:
+            return
+        if lean > self._lean_max:
+            self._lean_max = lean
+
+    def _scalar_value(self, k: int, kind: str, entry: Any, tau: float) -> float | None:
+        """A scalar family's value so far, or None while it is unknown."""
+        if kind == "anatomical_range":
+            return self._tail_change(k) if self._settled else None
+        if kind == "tempo":
+            return math.log(max(tau, 1e-6))
+        if kind == "start_angles":
+            return self._start[_ELEVATION if entry.dim == 0 else _ELBOW]
+        return self._lean_max
+
+    def _aggregate(self) -> tuple[float, dict[str, float]]:
+        breakdown = {}
+        for group, members in zip(self._group_names, self._members):
+            values = [self._z[i] for i in members if self._z[i] == self._z[i]]  # not NaN
+            if not values:
+                continue
+            if self._aggregation == "log_mean":
+                breakdown[group] = math.log1p(sum(values) / len(values))
+            elif self._aggregation == "log_groups":
+                breakdown[group] = sum(math.log1p(v) for v in values) / len(values)
+            else:
+                breakdown[group] = sum(values)
+        total = sum(v for g, v in breakdown.items() if g in self.groups)
+        return total, breakdown
+
+    def _instantaneous(self, segment: int, current: list[tuple[float, float, float]], rhythm: float | None) -> list[float]:
+        """The offline curves' value at this progress, per group (0 for groups without a curve)."""
+        out = []
+        for keys, count in zip(self._group_keys, self._distributed_count):
+            total = 0.0
+            for j in keys:
+                if self._key_skip[j]:
+                    continue
+                deviation = (rhythm or 0.0) if j == self._rhythm_key else current[j][0]
+                index = self._base_index[(j, segment)]
+                total += self._scale[index] / self._widths[segment] * deviation * deviation
+            out.append(total if self._aggregation == "sum" or not count else total / count)
+        return out
+
+    # -- messages -------------------------------------------------------------------------
+    def _fire(self, k: int, t: float, breakdown: dict[str, float]) -> list[StreamMessage]:
+        fired: list[StreamMessage] = []
+        done = None
+        for group, value in breakdown.items():
+            threshold = self.thresholds.get(group)
+            if threshold is None or not value > threshold or group not in self._feedback_groups:
+                continue
+            if done is None:
+                done = {m.group for m in self._messages}
+            if group in done:
+                continue
+            if len(self._messages) + len(fired) >= self._max_messages:
+                break
+            fired.append(StreamMessage(group, self._text(k, group, value / threshold), t, self._x_now))
+        return fired
+
+    def _text(self, k: int, group: str, severity: float) -> str:
+        """The offline wording of a flagged group: the family's sentence at its worst basis so far."""
+        g = self._group_names.index(group)
+        c = self._committed
+        interval = None
+        if self._distributed_count[g]:
+            interval = flagged_interval(self._x_history[:c], self._density[:c, g], 0.0, 1.0)
+        members = [i for i in self._members[g] if not math.isnan(self._z[i])]
+        text = None
+        if members:
+            index = max(members, key=lambda i: self._z[i])
+            entry = self._entries[index]
+            family = self.evaluator.families[entry.source]
+            basis = self.evaluator._entry_basis(entry)
+            demo = self.demonstration() if self.n_samples >= MIN_SAMPLES else None
+            if entry.key >= 0:
+                _, own, desired = self._worst[entry.key][entry.segment]
+            else:
+                kind = next(kind for i, kind, _, _ in self._scalars if i == index)
+                own = self._scalar_value(k, kind, entry, float(self._t[k] - self._t[0]))
+                desired = next(d for i, _, _, d in self._scalars if i == index)
+            if own is not None:
+                text = family.feedback_text(basis, float(own), float(desired), demo)
+        return message(Finding(group, severity, interval, text=text))
+
+
+def stream_grader(evaluator: Any, **options: Any) -> psmkit.streaming.StreamingGrader:
+    """``PSMStreamingGrader(evaluator, **options)`` (what ``PSMPenalty.stream`` returns)."""
+    return PSMStreamingGrader(evaluator, **options)
