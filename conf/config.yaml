@@ -1,4 +1,4 @@
-# The primary config of `psmkit train | evaluate | reproduce | run`.
+# The primary config of `psmkit train | evaluate | reproduce | replay | run`.
 #
 # Every group names a registered plugin with `name:` (never `_target_`); the
 # other keys of a group are that plugin's options. `psmkit plugins` lists the
@@ -17,13 +17,16 @@ defaults:
   - robot: arm4
   - experiment: default
 
-# A saved model directory (read by `evaluate` and `reproduce`; `train` and
+# A saved model directory (read by `evaluate`, `reproduce` and `replay`; `train` and
 # `run` write theirs into the run directory).
 model_path: null
 
 # `reproduce`: the dataset demonstration whose first and last pose are the
-# start and the goal.
+# start and the goal; `replay`: the one replayed.
 demo_index: 0
+
+# `replay`: the pace of the replay, 1 real time, 2 twice as fast, 0 as fast as possible.
+speed: 1.0
 
 # Run and sweep directories, set here only. Hydra does not change the working
 # directory (hydra.job.chdir is false), so relative paths such as

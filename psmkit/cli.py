@@ -6,11 +6,13 @@
     psmkit evaluate model_path=DIR [OVERRIDES] grade a dataset's demonstrations with a saved model
     psmkit reproduce model_path=DIR [demo_index=N] [constraints=NAME]
                                               reproduce from a demonstration's start to its goal
+    psmkit replay model_path=DIR [demo_index=N] [speed=1.0]
+                                              grade a recording sample by sample, live, then offline
     psmkit run [OVERRIDES]                    the main job: train and grade each exercise, write a report
     psmkit summarize DIR                      gather the metrics.json files under DIR into one table
     psmkit plugins [--json]                   list registered plugins, and those that failed to load
 
-``train``, ``evaluate``, ``reproduce`` and ``run`` are Hydra apps composed
+``train``, ``evaluate``, ``reproduce``, ``replay`` and ``run`` are Hydra apps composed
 from the config groups in ``conf/`` (installed as the package
 ``psmkit_conf``): overrides such as ``model=dmp dataset.exercise=scaption``,
 multirun (``-m learner=consistency,uniform``), ``--cfg job``, ``--help``
@@ -171,6 +173,106 @@ def _reproduce(
     console.print(f"trajectory written to {_shown(path)}")
 
 
+def _replay_view(grader: Any, state: Any, demo: Any, messages: Sequence[Any]) -> Any:
+    """The live view: the movement's progress, each group's running penalty against its threshold, the messages."""
+    from rich.console import Group
+    from rich.progress_bar import ProgressBar
+    from rich.table import Table
+    from rich.text import Text
+
+    head = Table.grid(padding=(0, 1))
+    head.add_row(Text(f"{demo.name}  t = {state.t:6.2f} s  of {demo.t[-1]:.2f} s", style="bold"))
+    bar = ProgressBar(total=1.0, completed=min(state.progress, 1.0), width=40)
+    line = Table.grid()
+    line.add_row("progress ", bar, f" {state.progress:5.0%}" + ("  (at rest)" if state.settled else ""))
+    head.add_row(line)
+    groups = Table(box=None, padding=(0, 1), show_edge=False)
+    for column in ("group", "penalty / threshold", "penalty", "threshold"):
+        groups.add_column(column, justify="left" if column in ("group", "penalty / threshold") else "right")
+    for group, value in state.breakdown.items():
+        threshold = grader.thresholds.get(group)
+        if threshold is None:
+            continue
+        over = value > threshold
+        shown = ProgressBar(total=1.5, completed=min(value / threshold, 1.5), width=30,
+                            complete_style="red" if over else "green")
+        summed = "" if group in grader.groups else " (not summed)"
+        groups.add_row(group + summed, shown, f"{value:.3f}", f"{threshold:.3f}")
+    lines = [Text(f"total {state.penalty:.3f}")]
+    lines += [Text(f"{m.t:6.2f} s  {m.progress:4.0%}  {m.text}", style="yellow") for m in messages]
+    return Group(head, groups, *lines)
+
+
+def _replay(
+    config: dict[str, Any], output_dir: Path, overrides: Sequence[str], registry: Registry
+) -> None:
+    import time
+
+    from rich.live import Live
+    from rich.table import Table
+
+    from psmkit.errors import ConfigError
+    from psmkit.runconfig import load_dataset_from_config, load_model_from_config
+    from psmkit.streaming import samples, stream
+
+    speed = config.get("speed", 1.0)
+    if not isinstance(speed, int | float) or isinstance(speed, bool) or not speed >= 0:
+        raise ConfigError(f"speed must be a number >= 0 (1 real time, 0 as fast as possible), got {speed!r}")
+    console = _console()
+    trained = load_model_from_config(config, registry=registry)
+    demos = load_dataset_from_config(config, registry=registry)
+    index = config.get("demo_index", 0)
+    if not isinstance(index, int) or not 0 <= index < len(demos):
+        raise ConfigError(f"demo_index={index!r} does not name one of the dataset's {len(demos)} demonstrations")
+    demo = demos[index]
+    grader = stream(trained, name=demo.name, label=demo.label, metadata=demo.metadata,
+                    smoothing_window_s=demo.smoothing_window_s)
+    messages: list[Any] = []
+    state = None
+    began = time.perf_counter()
+    shown = began
+    with Live(console=console, auto_refresh=False, transient=False) as live:
+        for t, q, signals in samples(demo):
+            if speed > 0:
+                delay = (t - float(demo.t[0])) / speed - (time.perf_counter() - began)
+                if delay > 0:
+                    time.sleep(delay)
+            state = grader.update(t, q, signals)
+            messages.extend(state.messages)
+            now = time.perf_counter()
+            if state.messages or now - shown >= 0.05:
+                live.update(_replay_view(grader, state, demo, messages), refresh=True)
+                shown = now
+        live.update(_replay_view(grader, state, demo, messages), refresh=True)
+    console.print()
+    evaluation = grader.finish()
+    table = Table(title=f"{demo.name}: the stream at its last sample beside the offline grade")
+    for column in ("group", "stream", "offline", "threshold"):
+        table.add_column(column, justify="left" if column == "group" else "right")
+    for group, value in evaluation.breakdown.items():
+        threshold = grader.thresholds.get(group)
+        table.add_row(group, f"{state.breakdown.get(group, float('nan')):.3f}", f"{value:.3f}",
+                      "" if threshold is None else f"{threshold:.3f}")
+    table.add_row("total", f"{state.penalty:.3f}", f"{evaluation.penalty:.3f}", "")
+    console.print(table)
+    console.print("offline feedback: " + ("; ".join(evaluation.feedback) or "none"))
+    console.print("streamed: " + ("; ".join(f"{m.text} ({m.t:.2f} s, {m.progress:.0%})" for m in messages) or "none"))
+    record = {
+        "demonstration": demo.name,
+        "label": demo.label,
+        "duration_s": demo.duration,
+        "samples": demo.n_samples,
+        "speed": speed,
+        "messages": [{"group": m.group, "text": m.text, "t": m.t, "progress": m.progress} for m in messages],
+        "stream_penalty": state.penalty,
+        "stream_breakdown": state.breakdown,
+        "offline": evaluation.to_json(),
+    }
+    path = output_dir / "replay.json"
+    path.write_text(json.dumps(record, indent=2))
+    console.print(f"wrote {_shown(path)}")
+
+
 def _run(
     config: dict[str, Any], output_dir: Path, overrides: Sequence[str], registry: Registry
 ) -> None:
@@ -243,6 +345,7 @@ HYDRA_COMMANDS: dict[str, HydraTask] = {
     "train": _train,
     "evaluate": _evaluate,
     "reproduce": _reproduce,
+    "replay": _replay,
     "run": _run,
 }
 

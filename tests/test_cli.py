@@ -45,7 +45,7 @@ def test_usage_and_unknown_commands(capsys):
     assert "psmkit train" in capsys.readouterr().out
     assert main(["--help"]) == 0
     assert main(["frobnicate"]) == 2
-    assert "unknown command 'frobnicate'; commands are train, evaluate, reproduce, run, plugins, summarize" in capsys.readouterr().err
+    assert "unknown command 'frobnicate'; commands are train, evaluate, reproduce, replay, run, plugins, summarize" in capsys.readouterr().err
 
 
 def test_plugins_lists_every_kind_with_distribution_and_failures(site, capsys):
