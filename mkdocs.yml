@@ -46,6 +46,7 @@ nav:
           - psmkit.objectives: reference/objectives.md
           - psmkit.convex: reference/convex.md
           - psmkit.feedback: reference/feedback.md
+          - psmkit.streaming: reference/streaming.md
           - psmkit.metrics: reference/metrics.md
           - psmkit.model_io: reference/model_io.md
           - psmkit.preprocessing: reference/preprocessing.md
@@ -81,6 +82,7 @@ plugins:
                     - psmkit.errors
                     - psmkit.experiments
                     - psmkit.feedback
+                    - psmkit.streaming
                     - psmkit.figures
                     - psmkit.hookspecs
                     - psmkit.interfaces
@@ -120,6 +122,7 @@ plugins:
                     - psmkit_plugins.psm.weights
                     - psmkit_plugins.psm.fastqp
                     - psmkit_plugins.psm.penalty
+                    - psmkit_plugins.psm.streaming
             # Load the core first, so that plugin docstrings can link to it.
             preload_modules: [psmkit]
             members_order: source

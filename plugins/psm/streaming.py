@@ -8,61 +8,74 @@ integral, and only the segment the progress is in is updated.
 
 Per sample, causally
 --------------------
-1. **Smoothing.** The joint angles' value at the newest sample is the end point of
-   a least-squares quadratic over the last ``smoothing_window_s`` (0.1 s, the
-   offline window; :class:`psmkit.streaming.CausalSmoother`): no lag for a
-   locally quadratic movement, about 0.5 of the raw noise at 300 Hz.
-2. **Angles.** The ISB humerothoracic angles of that pose (scalar formulas of
-   :func:`psmkit.anatomy.humerothoracic`, unwrapped against the previous sample).
-3. **Progress.** The running maximum of the main angle's change from the start
-   (the mean of the first 3 samples, :data:`psmkit.anatomy.START_SAMPLES`) over
-   the reference range, never below 0. Offline the progress is the isotonic fit
-   of the whole series; the running maximum is its causal counterpart (equal
+1. **Smoothing, committed half a window late.** The characteristics are read from
+   the offline smoothing itself: the centred Savitzky-Golay filter of
+   :func:`psmkit.smoothing.derivatives` (``smoothing_window_s``, 0.1 s; order 3)
+   gives sample ``c``'s value once sample ``c + h`` is in (``h`` half the
+   window: 15 samples at 300 Hz, 5 at 100 Hz, 50 ms either way;
+   :func:`psmkit.streaming.savgol_rows`). A committed sample has exactly the
+   offline's smoothed pose, so what is integrated is what the offline grade
+   integrates; the lag is 50 ms.
+2. **The present, without lag.** The end point of a least-squares quadratic over
+   the last window (:class:`psmkit.streaming.CausalSmoother`) gives the current
+   main angle and its speed: the progress shown (:attr:`psmkit.streaming.StreamState.progress`) and
+   the detection of the movement's end.
+3. **Angles.** The ISB humerothoracic angles of each pose (scalar formulas of
+   :func:`psmkit.anatomy.humerothoracic`, :func:`pose_angles`, unwrapped against
+   the previous sample).
+4. **Progress.** The running maximum of the main angle's change from the start
+   (the mean of the first 3 committed samples, :data:`psmkit.anatomy.START_SAMPLES`)
+   over the reference range, never below 0. Offline the progress is the isotonic
+   fit of the whole series; the running maximum is its causal counterpart (equal
    for a monotone movement; over a fall-back it holds the peak where the
    isotonic fit pools). For a rotation the sign is that of the larger excursion
    *so far*; when it flips (early, on small excursions) the integrals are
    rebuilt from the buffer.
-4. **Distributed families** (trunk lean, plane of elevation, elbow change and
-   flexion, elevation hold, axial change, rhythm): the characteristic at the new
-   sample against the reference table at the new progress; the integral of the
-   squared deviation over ``[previous progress, progress]`` (exact for a deviation
-   linear between samples) is added to the basis of that segment, split at a cut
-   point. The rhythm (the fraction of the duration spent before each progress)
-   needs the whole duration, unknown while moving: it is judged with the
-   duration at which the reference would be where the movement is
+5. **Distributed families** (trunk lean, plane of elevation, elbow change and
+   flexion, elevation hold, axial change, rhythm): the characteristic of the newly
+   committed sample against the reference table at its progress; the integral of
+   the squared deviation over ``[previous progress, progress]`` (exact for a
+   deviation linear between samples) is added to the basis of that segment, split
+   at a cut point. The rhythm (the fraction of the duration spent before each
+   progress) needs the whole duration, unknown while moving: it is judged with
+   the duration at which the reference would be where the movement is
    (``T = elapsed / r_ref(progress)``), keeping three running integrals per segment
    so that the past is rescaled in O(1).
-5. **Scalars.** The start angles once the first 3 samples are in; the lean peak
-   (its running maximum, a lower bound of the final one); the tempo as a lower
-   bound (counted once longer than the reference's).
+6. **Scalars.** The start angles once the first 3 samples are committed; the lean
+   peak from the raw signals (no lag; its running maximum, a lower bound of the
+   final one); the tempo as a lower bound (counted once longer than the reference's).
 
 The movement's end
 ------------------
 A shortfall of range can only be known once the movement stops. The movement
 counts as **settled** once its progress exceeds ``settle_progress`` (0.1) and
-the main angle's speed (the causal fit's slope) falls under ``settle_fraction``
-(0.1) of its running peak; it moves again above twice that. While settled it is
-graded as ending here, as the offline grade ends it: the range of motion is
-judged, the rhythm uses the elapsed time, the tempo counts both ways, and every
-distributed characteristic rests at its last value up to the end of the
-reference's range. For a minimum-jerk movement a speed of 10 % of the peak comes
-at 91 % of the movement's time with 99.4 % of its range done, so the range is
-known to within 1 % about 5 % of the movement's time before it ends.
+the main angle's present speed falls under ``settle_fraction`` (0.1) of its
+running peak; it moves again above twice that. While settled it is graded as
+ending at the present sample, as the offline grade ends it: the range of motion
+is judged (its largest change including the uncommitted samples, as the offline
+smoothing's end fit has them), the rhythm uses the elapsed time, the tempo
+counts both ways, and every distributed characteristic rests at its last value
+up to the end of the reference's range. For a minimum-jerk movement a speed of
+10 % of the peak comes at 91 % of the movement's time with 99.4 % of its range
+done. A pause that comes to rest cannot be told from the end while it lasts: it
+is graded as one (the range message fires there) and the movement is graded as
+moving again when it resumes.
 
 Running penalties, thresholds and messages
 ------------------------------------------
 The running penalty of a group is the offline formula over what is known: the
-integrals over the part of the path covered so far (each is a lower bound of
+integrals over the part of the path committed so far (each is a lower bound of
 the final one while moving), the scalars known so far, each undecided basis
 counted as 0. A group in ``feedback_groups`` fires a message when its running
 penalty exceeds the offline threshold, once per movement and at most
 ``max_messages`` in all, worded by the family as offline (the worst basis so
 far, the part of the movement from the instantaneous penalty so far).
 
-Lag: the progress and the characteristics have the smoother's (none for a
-locally quadratic signal); a distributed group's penalty lags by nothing but
-its own build-up (it fires when the deviation so far is large enough); the
-range waits for the movement to slow to ``settle_fraction`` of its peak speed.
+Lag: a distributed group's penalty and the instantaneous penalties
+(:attr:`psmkit.streaming.StreamState.instantaneous`, at the last committed sample's progress) lag
+by half the smoothing window (50 ms) plus their own build-up (a message fires
+when the deviation so far is large enough); the lean peak has none; the range
+waits for the movement to slow to ``settle_fraction`` of its peak speed.
 
 Supported: ``progress: anatomical`` with the anatomical families of
 :mod:`psmkit_plugins.anatomy`. The PSM's phase (``progress: phase``) needs the
@@ -203,9 +216,9 @@ class PSMStreamingGrader(StreamingGrader):
         The movement counts as settled below this fraction of its peak speed (0.1).
     settle_progress : float
         ... once its progress has passed this (0.1): the rest before it starts is not an end.
-    name, label, metadata, smoothing_window_s
-        The recording's fields (see :class:`psmkit.streaming.StreamingGrader`); the window
-        is also that of the smoothing.
+    **fields
+        ``name``, ``label``, ``metadata``, ``smoothing_window_s``: the recording's fields
+        (see :class:`psmkit.streaming.StreamingGrader`); the window is also the smoothing's.
     """
 
     def __init__(
