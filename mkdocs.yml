@@ -30,6 +30,7 @@ nav:
   - Command line and configs: cli.md
   - Sweeps and clusters: sweeps.md
   - Writing a plugin: plugins.md
+  - Reliability and security: reliability.md
   - Python API guide: api.md
   - API reference:
       - reference/index.md

@@ -24,8 +24,13 @@ from typing import Any
 
 import numpy as np
 
-from psmkit.demonstration import Demonstration, Trajectory, check_demonstration_set
-from psmkit.errors import ConfigError, DatasetError
+from psmkit.demonstration import (
+    MAX_PLAUSIBLE_RADIANS,
+    Demonstration,
+    Trajectory,
+    check_demonstration_set,
+)
+from psmkit.errors import ConfigError, DatasetError, ModelFormatError, PoseError, PsmkitError
 from psmkit.interfaces import (
     BasisObjective,
     ConstraintSet,
@@ -38,6 +43,7 @@ from psmkit.interfaces import (
     check_learner_support,
 )
 from psmkit.model_io import component_arrays, read_model_files, require_plugin, write_model_files
+from psmkit.options import create_component
 from psmkit.registry import Registry, load_registry
 from psmkit_conf.defaults import component_defaults
 
@@ -98,7 +104,7 @@ def _build(registry: Registry, kind: str, spec: Component) -> tuple[Any, dict[st
         options = dict(spec.options) if isinstance(spec, BasisObjective) else {}
         return spec, {"name": spec.name, **options}
     name, options = _split(spec, kind)
-    return registry.create(kind, name, **options), {"name": name, **options}
+    return create_component(registry, kind, name, options), {"name": name, **options}
 
 
 def split_training(demos: Sequence[Demonstration]) -> tuple[list[Demonstration], list[Demonstration]]:
@@ -139,7 +145,7 @@ def load_dataset(name: str | None = None, *, registry: Registry | None = None, *
     """
     registry = registry or load_registry()
     name = name or DEFAULTS["dataset"]["name"]
-    source = registry.create("dataset", name, **options)
+    source = create_component(registry, "dataset", name, options)
     demos = source.load()
     for item in source.dropped:
         log.warning("dataset %s dropped %s: %s", name, item.name, item.reason)
@@ -205,24 +211,73 @@ class TrainedModel:
         return write_model_files(path, metadata, arrays)
 
 
+def _rebuilt(path: str | Path, role: str, plugin: str, rebuild: Any) -> Any:
+    """``rebuild()``, with anything but a psmkit error reported as a malformed model file.
+
+    A plugin's ``from_data`` reads values that a damaged file may hold in any
+    shape; whatever it trips over is the file's fault, not a bug to show as a traceback.
+    """
+    try:
+        return rebuild()
+    except ModelFormatError as error:
+        if str(path) in str(error):
+            raise
+        raise ModelFormatError(f"{path}: {error}") from error
+    except PsmkitError as error:
+        raise ModelFormatError(f"{path}: the saved {role} {plugin!r} is invalid: {error}") from error
+    except Exception as error:  # noqa: BLE001 - see the docstring
+        raise ModelFormatError(
+            f"{path}: the saved {role} {plugin!r} could not be rebuilt from model.json and "
+            f"arrays.npz ({type(error).__name__}: {error})"
+        ) from error
+
+
+def _saved_weights(path: str | Path, info: dict[str, Any], arrays: dict[str, np.ndarray]) -> LearnedWeights:
+    """The learned weights of a model file: finite, nonnegative, one per basis name."""
+    names = tuple(info["basis_names"])
+    values = arrays.get("weights/values")
+    if values is None:
+        raise ModelFormatError(f"{path}: model.json lists learned weights but arrays.npz has no 'weights/values'")
+    if values.dtype.kind not in "iuf" or values.shape != (len(names),):
+        raise ModelFormatError(
+            f"{path}: 'weights/values' has dtype {values.dtype} and shape {values.shape}; expected "
+            f"{len(names)} real numbers, one per basis name in model.json"
+        )
+    if np.any(values < 0):
+        raise ModelFormatError(
+            f"{path}: 'weights/values' holds negative weights ({float(values.min()):.4g}); learned "
+            "weights are nonnegative"
+        )
+    return LearnedWeights(
+        weights=values.astype(float),
+        basis_names=names,
+        learner=info["learner"],
+        record=info.get("record", []),
+        converged=bool(info.get("converged", True)),
+    )
+
+
 def load_model(path: str | Path, *, registry: Registry | None = None) -> TrainedModel:
     """Load a model saved by :meth:`TrainedModel.save`; executes no stored code.
 
     Raises
     ------
     ModelFormatError
-        For a malformed or newer-format file, or a plugin that is not installed.
+        For a malformed or newer-format file, a plugin that is not installed,
+        learned weights that are not finite, nonnegative and one per basis, or
+        a component whose plugin cannot rebuild it from the saved data.
     """
     registry = registry or load_registry()
     metadata, arrays = read_model_files(path)
     components = metadata.get("components", {})
     model_info = components.get("model")
     if model_info is None:
-        from psmkit.errors import ModelFormatError
-
         raise ModelFormatError(f"{path}: the file holds no trajectory model")
     model_cls = require_plugin(registry, "model", model_info["plugin"], path)
-    model = model_cls.from_data(component_arrays(arrays, "model"), model_info["meta"])
+    model = _rebuilt(
+        path, "model", model_info["plugin"],
+        lambda: model_cls.from_data(component_arrays(arrays, "model"), model_info.get("meta", {})),
+    )
     model.registry = registry
     config = metadata.get("config", {})
     objectives = config.get("objectives") or []
@@ -231,23 +286,19 @@ def load_model(path: str | Path, *, registry: Registry | None = None) -> Trained
         for spec in objectives:
             name, options = _split(spec, "objective")
             require_plugin(registry, "objective", name, path)
-            families.append(registry.create("objective", name, **options))
-        model.restore_objectives(families)
+            families.append(create_component(registry, "objective", name, options))
+        _rebuilt(path, "model", model_info["plugin"], lambda: model.restore_objectives(families))
     weights = None
     if metadata.get("weights"):
-        info = metadata["weights"]
-        weights = LearnedWeights(
-            weights=arrays["weights/values"],
-            basis_names=tuple(info["basis_names"]),
-            learner=info["learner"],
-            record=info.get("record", []),
-            converged=bool(info.get("converged", True)),
-        )
+        weights = _saved_weights(path, metadata["weights"], arrays)
     evaluator = None
     if "evaluator" in components:
         info = components["evaluator"]
         evaluator_cls = require_plugin(registry, "evaluator", info["plugin"], path)
-        evaluator = evaluator_cls.from_data(component_arrays(arrays, "evaluator"), info["meta"], model=model)
+        evaluator = _rebuilt(
+            path, "evaluator", info["plugin"],
+            lambda: evaluator_cls.from_data(component_arrays(arrays, "evaluator"), info.get("meta", {}), model=model),
+        )
         evaluator.registry = registry
     return TrainedModel(model, weights, evaluator, config, registry)
 
@@ -346,6 +397,35 @@ def evaluate(
     return evaluator_obj.score_many(list(demos))
 
 
+#: Largest |q| [rad] of a start or goal pose: the bound a Demonstration puts on
+#: joint positions. A pose beyond it is in degrees or a mistake; the models
+#: would return a solver status (psm) or a trajectory that far away (dmp, gmm).
+MAX_POSE_RADIANS = MAX_PLAUSIBLE_RADIANS
+
+
+def _pose(value: Any, what: str, joints: tuple[str, ...], bound: float | None = MAX_POSE_RADIANS) -> np.ndarray:
+    """``value`` as a finite float vector of one entry per joint, within ``bound`` [rad]."""
+    try:
+        pose = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise PoseError(f"{what} must be a vector of joint values [rad], got {value!r:.80}") from None
+    if pose.ndim != 1 or (joints and pose.shape[0] != len(joints)):
+        raise PoseError(
+            f"{what} has shape {pose.shape}; the model has {len(joints)} joints {joints}, so expected "
+            f"shape ({len(joints)},)"
+        )
+    if not np.all(np.isfinite(pose)):
+        raise PoseError(f"{what} holds NaN or infinite values: {pose.tolist()}")
+    if bound is not None and np.any(np.abs(pose) > bound):
+        worst = int(np.argmax(np.abs(pose)))
+        name = joints[worst] if joints else f"joint {worst}"
+        raise PoseError(
+            f"{what}: {name} = {pose[worst]:.6g} rad, beyond the bound |q| <= {bound:.4g} rad (2*pi) "
+            "of a joint position; give poses in radians"
+        )
+    return pose
+
+
 def reproduce(
     trained: TrainedModel | TrajectoryModel,
     start: np.ndarray,
@@ -360,16 +440,30 @@ def reproduce(
 
     ``constraints`` are constraint-set names, mappings or instances, e.g.
     ``[{"name": "phase_velocity_limit", "v_max": 1.414}]``.
+
+    Raises
+    ------
+    PoseError
+        If ``start`` or ``goal`` is not a finite vector of one value per joint
+        within |q| <= :data:`MAX_POSE_RADIANS` (2*pi), or a velocity is not
+        finite and of that shape.
+    ConfigError
+        For a constraint option the constraint set does not take, or of the wrong type.
     """
     model = trained.model if isinstance(trained, TrainedModel) else trained
+    joints = tuple(getattr(model, "joint_names", ()) or ())
+    start = _pose(start, "start", joints)
+    goal = None if goal is None else _pose(goal, "goal", joints)
+    start_velocity = None if start_velocity is None else _pose(start_velocity, "start_velocity", joints, bound=None)
+    goal_velocity = None if goal_velocity is None else _pose(goal_velocity, "goal_velocity", joints, bound=None)
     sets = []
     if constraints:
         registry = registry or (trained.registry if isinstance(trained, TrainedModel) else model.registry) or load_registry()
         sets = [_build(registry, "constraint", spec)[0] for spec in constraints]
     check_constraint_support(model, sets)
     return model.reproduce(
-        np.asarray(start, dtype=float),
-        None if goal is None else np.asarray(goal, dtype=float),
+        start,
+        goal,
         start_velocity=start_velocity,
         goal_velocity=goal_velocity,
         constraints=sets,

@@ -50,11 +50,12 @@ def test_default_config_matches_the_api_defaults(composer):
     assert config["objectives"] == psmkit.DEFAULTS["objectives"]
     assert component(config, "learner") == psmkit.DEFAULTS["learner"]
     assert component(config, "evaluator") == psmkit.DEFAULTS["evaluator"]
+    assert component(config, "dataset") == psmkit.DEFAULTS["dataset"]
     assert component_list(config, "constraints") == psmkit.DEFAULTS["constraints"] == []
     assert config["dataset"]["name"] == "synthetic"
     assert config["robot"]["name"] == "arm4"
     assert config["experiment"]["name"] == "default"
-    assert config["experiment"]["exercises"] == ["shoulder_press", "lateral_raise", "forward_raise", "scaption"]
+    assert config["experiment"]["exercises"] is None  # every exercise the dataset offers
     assert (config["model_path"], config["demo_index"]) == (None, 0)
 
 
@@ -138,3 +139,27 @@ def test_unknown_keys_are_refused(composer):
 
     with pytest.raises(ConfigCompositionException, match="n_cut"):
         composer("model.n_cut=5")
+
+
+def test_every_option_of_a_configured_plugin_is_a_key_of_its_config_file():
+    """So that a documented override ``group.option=value`` works as written and ``--cfg job`` shows it."""
+    import inspect
+    from importlib import resources
+
+    import yaml
+
+    registry = psmkit.load_registry()
+    root = resources.files("psmkit_conf")
+    checked = 0
+    for group, kind in (("model", "model"), ("evaluator", "evaluator"), ("learner", "learner"), ("dataset", "dataset")):
+        for path in sorted(root.joinpath(group).iterdir()):
+            if not path.name.endswith(".yaml"):
+                continue
+            config = yaml.safe_load(path.read_text())
+            parameters = inspect.signature(registry.get(kind, config["name"]).__init__).parameters
+            options = [p for p, v in parameters.items() if p != "self" and v.kind is inspect.Parameter.KEYWORD_ONLY or
+                       (p != "self" and v.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD)]
+            assert [o for o in options if o not in config] == [], f"{group}/{path.name} lacks keys"
+            assert [k for k in config if k != "name" and k not in options] == [], f"{group}/{path.name} has unknown keys"
+            checked += 1
+    assert checked >= 12
