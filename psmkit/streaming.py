@@ -101,7 +101,8 @@ class StreamState:
     messages : list of StreamMessage
         The messages that fired at this sample (each message fires once per movement).
     settled : bool
-        Whether the movement has come to rest here (it is then graded as ending here).
+        Whether the movement has come to rest here (the grader may then judge what only the
+        end shows, such as the range of motion).
     """
 
     t: float

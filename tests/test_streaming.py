@@ -93,24 +93,27 @@ def test_the_running_total_at_the_last_sample_is_within_5_percent_of_the_offline
 
 
 def test_reduced_range_and_trunk_lean_are_named_before_the_movement_ends(built_in):
-    counts = {error: [0, 0, 0] for error in RIGHT_GROUPS}  # executions, right group first, before the end
+    """Every reduced-range and trunk-lean execution the offline grade flags is named first, with its
+    own group, before the recording ends (built-in set at 300 Hz: reduced range 25 of 28, the 3 others
+    without any message offline or streamed; trunk lean 28 of 28)."""
+    counts = {error: {"executions": 0, "offline": 0, "first_right": 0, "before_end": 0} for error in RIGHT_GROUPS}
     for demo, offline, grader, _ in built_in:
         error = demo.metadata.get("error")
         if demo.label != "erroneous" or error not in RIGHT_GROUPS:
             continue
-        counts[error][0] += 1
+        count = counts[error]
+        count["executions"] += 1
         first = grader.messages[0] if grader.messages else None
+        if offline.feedback:
+            count["offline"] += 1
+            assert first is not None and first.group in RIGHT_GROUPS[error], (
+                f"{demo.name}: offline says {offline.feedback[0]!r}, the stream's first message is {first}")
         if first is not None and first.group in RIGHT_GROUPS[error]:
-            counts[error][1] += 1
-            if first.t < demo.t[-1]:
-                counts[error][2] += 1
-        elif offline.feedback:
-            pytest.fail(f"{demo.name}: offline says {offline.feedback[0]!r}, the stream's first message is {first}")
-    # reduced range: 11 of 12 (the 12th gets no message offline either); trunk lean: 12 of 12
-    total, right, early = counts["reduced_range"]
-    assert right >= 0.9 * total and early == right, counts
-    total, right, early = counts["trunk_lean"]
-    assert right == total and early == right, counts
+            count["first_right"] += 1
+            count["before_end"] += first.t < demo.t[-1]
+    for error, count in counts.items():
+        assert count["executions"] and count["first_right"] >= count["offline"] >= 0.8 * count["executions"], (error, count)
+        assert count["before_end"] == count["first_right"], (error, count)
 
 
 def test_no_message_for_at_least_90_percent_of_the_correct_executions(built_in):
@@ -181,15 +184,16 @@ def test_bad_samples_and_unsupported_evaluators_are_refused():
     demos = psmkit.load_dataset("synthetic", exercise="scaption", roles=["therapist"])
     trained = psmkit.train(demos)
     grader = psmkit.stream(trained)
-    grader.update(0.0, demos[0].q[0], {"trunk_tilt": 0.0})
+    signals = dict.fromkeys(demos[0].signals, 0.0)
+    grader.update(0.0, demos[0].q[0], signals)
     with pytest.raises(psmkit.NonIncreasingTimeError):
-        grader.update(0.0, demos[0].q[1], {"trunk_tilt": 0.0})
+        grader.update(0.0, demos[0].q[1], signals)
     with pytest.raises(psmkit.DimensionMismatchError):
-        grader.update(0.1, demos[0].q[1][:3], {"trunk_tilt": 0.0})
+        grader.update(0.1, demos[0].q[1][:3], signals)
     with pytest.raises(psmkit.DimensionMismatchError):
         grader.update(0.1, demos[0].q[1])
     with pytest.raises(psmkit.NonFiniteValuesError):
-        grader.update(0.1, [np.nan, 0, 0, 0], {"trunk_tilt": 0.0})
+        grader.update(0.1, [np.nan, 0, 0, 0], signals)
     dtw = psmkit.train(demos, evaluator="dtw")
     with pytest.raises(psmkit.UnsupportedError, match="evaluator 'dtw' cannot grade while the movement is under way"):
         psmkit.stream(dtw)

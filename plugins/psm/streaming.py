@@ -47,19 +47,22 @@ Per sample, causally
 
 The movement's end
 ------------------
-A shortfall of range can only be known once the movement stops. The movement
-counts as **settled** once its progress exceeds ``settle_progress`` (0.1) and
-the main angle's present speed falls under ``settle_fraction`` (0.1) of its
-running peak; it moves again above twice that. While settled it is graded as
-ending at the present sample, as the offline grade ends it: the range of motion
-is judged (its largest change including the uncommitted samples, as the offline
-smoothing's end fit has them), the rhythm uses the elapsed time, the tempo
-counts both ways, and every distributed characteristic rests at its last value
-up to the end of the reference's range. For a minimum-jerk movement a speed of
-10 % of the peak comes at 91 % of the movement's time with 99.4 % of its range
-done. A pause that comes to rest cannot be told from the end while it lasts: it
-is graded as one (the range message fires there) and the movement is graded as
-moving again when it resumes.
+A shortfall of range can only be known once the movement stops. Past
+``settle_progress`` (0.1) of the progress, a movement whose present speed (the
+main angle's, from the end-point fit) is under twice ``settle_fraction`` (0.1)
+of its running peak is **coming to rest**: the running penalty is then the grade
+it would get if it ended at this sample, as the offline grade ends it (the range
+of motion judged, its largest change including the uncommitted samples as the
+offline smoothing's end fit has them; every distributed characteristic resting at
+its last value up to the end of the reference's range; the rhythm and tempo
+with the elapsed time), so that it converges to the offline grade as the
+movement stops. Under ``settle_fraction`` itself it is **settled**
+(:attr:`psmkit.streaming.StreamState.settled`; it moves again above twice that),
+and only then may a group that depends on the end (the range) fire a message.
+For a minimum-jerk movement 10 % of the peak speed comes at 91 % of its time,
+with 99.4 % of its range done. A pause that comes to rest cannot be told from
+the end while it lasts: it is graded as one (the range message fires there),
+and as moving again when the movement resumes.
 
 Running penalties, thresholds and messages
 ------------------------------------------
@@ -403,23 +406,29 @@ class PSMStreamingGrader(StreamingGrader):
             self._x_now = max(self._x_now, self._x, change / self._reference_range)
         speed = self._sign * float(self._speed[k])
         self._peak_speed = max(self._peak_speed, speed)
-        was_settled = self._settled
+        slow = speed < 2.0 * self.settle_fraction * self._peak_speed
+        past = self._committed > 0 and self._x_now >= self.settle_progress
         if self._settled:
-            self._settled = speed <= 2.0 * self.settle_fraction * self._peak_speed
+            self._settled = slow
         else:
-            self._settled = (self._committed > 0 and self._x_now >= self.settle_progress
-                             and speed < self.settle_fraction * self._peak_speed)
-        if self._settled or was_settled:
-            self._dirty.update(range(self._segment(self._x), self._n_segments))
+            self._settled = past and speed < self.settle_fraction * self._peak_speed
+        ending = self._settled or (past and slow)  # coming to rest: graded as ending here
         self._lean(k)
         if not self._committed or self._start is None:
-            penalty, breakdown = self._aggregate()
+            penalty, breakdown = self._aggregate(self._z)
             return StreamState(t, k, self._x_now, penalty, breakdown, {}, [], self._settled)
         self._bases(k, tau)
-        penalty, breakdown = self._aggregate()
+        penalty, breakdown = self._aggregate(self._z)
+        z = self._z
+        if ending:
+            z = self._ended(k, tau)
+            penalty, ended = self._aggregate(z)
+            messages = self._fire(k, t, ended if self._settled else breakdown, z if self._settled else self._z)
+            breakdown = ended
+        else:
+            messages = self._fire(k, t, breakdown, z)
         c = self._committed - 1
         shown = {g: float(self._density[c, i]) for i, g in enumerate(self._group_names) if self._distributed_count[i]}
-        messages = self._fire(k, t, breakdown)
         return StreamState(t, k, self._x_now, penalty, breakdown, shown, messages, self._settled)
 
     def _main_of(self, pose: list[float], k: int) -> float:
@@ -546,7 +555,7 @@ class PSMStreamingGrader(StreamingGrader):
                 dirty.add(s)
                 a, ta, ra = b, tb, rb
         self._prev_tau, self._prev_r = tau, r1
-        duration = self._duration(x1, tau, tau)
+        duration = self._duration(x1, tau)
         if not duration:
             return 0.0
         own = tau / duration
@@ -555,11 +564,9 @@ class PSMStreamingGrader(StreamingGrader):
             self._worst[j][self._segment(x1)] = (abs(own - r1), own, r1)
         return own - r1
 
-    def _duration(self, x: float, tau_committed: float, tau_now: float) -> float | None:
-        """The duration the rhythm is judged with: the elapsed time once settled, else the duration at
-        which the reference would be where the movement is; None while that is unknown."""
-        if self._settled:
-            return tau_now
+    def _duration(self, x: float, tau_committed: float) -> float | None:
+        """The duration the rhythm is judged with while moving: the duration at which the reference
+        would be where the movement is; None while that is unknown."""
         r = self._tables[self._rhythm_key].at(x)
         if r >= _RHYTHM_FLOOR and x >= self.settle_progress and tau_committed > 0:
             return tau_committed / r
@@ -567,46 +574,69 @@ class PSMStreamingGrader(StreamingGrader):
 
     # -- the running penalty --------------------------------------------------------------
     def _bases(self, k: int, tau: float) -> None:
-        """Every basis's ``z`` from the integrals so far (a settled movement rests up to the end)."""
-        settled = self._settled
-        x = self._x
-        segment = self._segment(x)
-        c = self._committed - 1
-        if settled and self._prev is not None:
-            held = [own for _, own, _ in self._prev]
-            weight = self._weight
+        """Every basis's ``z`` while moving: the integrals so far, the scalars known so far."""
         for j in range(len(self._tables)):
             if self._key_skip[j] or j == self._rhythm_key:
                 continue
             for s in self._dirty:
-                extra = self._extension(j, s, x, held[j], weight) if settled and s >= segment else 0.0
                 index = self._base_index[(j, s)]
-                self._z[index] = self._scale[index] * (self._acc[j][s] + extra) / self._widths[s]
+                self._z[index] = self._scale[index] * self._acc[j][s] / self._widths[s]
         self._dirty = set()
         j = self._rhythm_key
         if j is not None and not self._key_skip[j]:
-            duration = self._duration(x, float(self._t[c] - self._t[0]), tau)
-            for s in range(self._n_segments):
-                index = self._base_index[(j, s)]
-                if not duration:
-                    self._z[index] = 0.0
-                    continue
-                A, B, C = self._rhythm_acc[s]
-                integral = max(A / (duration * duration) - 2.0 * B / duration + C, 0.0)
-                if settled and s >= segment:
-                    integral += self._extension(j, s, x, 1.0, 1.0)
-                self._z[index] = self._scale[index] * integral / self._widths[s]
+            c = self._committed - 1
+            self._rhythm_z(self._z, self._duration(self._x, float(self._t[c] - self._t[0])), False)
         for index, kind, family, desired in self._scalars:
             if math.isnan(self._z[index]):
                 continue
-            own = self._scalar_value(k, kind, self._entries[index], tau)
+            own = self._scalar_value(k, kind, self._entries[index], tau, False)
             if own is None:
                 self._z[index] = 0.0
                 continue
             deviation = family.deviation(self._scalar_basis[index], self.evaluator.space, None, None, own, desired)
-            if kind == "tempo" and not settled and deviation < 0:
+            if kind == "tempo" and deviation < 0:
                 deviation = 0.0  # shorter so far is not yet shorter
             self._z[index] = self._scale[index] * deviation * deviation
+
+    def _rhythm_z(self, z: list[float], duration: float | None, ended: bool) -> None:
+        j = self._rhythm_key
+        segment = self._segment(self._x)
+        for s in range(self._n_segments):
+            index = self._base_index[(j, s)]
+            if not duration:
+                z[index] = 0.0
+                continue
+            A, B, C = self._rhythm_acc[s]
+            integral = max(A / (duration * duration) - 2.0 * B / duration + C, 0.0)
+            if ended and s >= segment:
+                integral += self._extension(j, s, self._x, 1.0, 1.0)
+            z[index] = self._scale[index] * integral / self._widths[s]
+
+    def _ended(self, k: int, tau: float) -> list[float]:
+        """``z`` if the movement ended at this sample, as the offline grade ends it: the range judged,
+        every characteristic resting at its last value to the end of the reference's range, the
+        rhythm and tempo with the elapsed time."""
+        z = list(self._z)
+        x = self._x
+        segment = self._segment(x)
+        if self._prev is not None:
+            for j in range(len(self._tables)):
+                if self._key_skip[j] or j == self._rhythm_key:
+                    continue
+                held = self._prev[j][1]
+                for s in range(segment, self._n_segments):
+                    index = self._base_index[(j, s)]
+                    extra = self._extension(j, s, x, held, self._weight)
+                    z[index] = self._scale[index] * (self._acc[j][s] + extra) / self._widths[s]
+        if self._rhythm_key is not None and not self._key_skip[self._rhythm_key]:
+            self._rhythm_z(z, tau, True)
+        for index, kind, family, desired in self._scalars:
+            if math.isnan(z[index]) or kind not in ("anatomical_range", "tempo"):
+                continue
+            own = self._scalar_value(k, kind, self._entries[index], tau, True)
+            deviation = family.deviation(self._scalar_basis[index], self.evaluator.space, None, None, own, desired)
+            z[index] = self._scale[index] * deviation * deviation
+        return z
 
     def _extension(self, j: int, s: int, x: float, own: float, weight: float) -> float:
         """``integral of dev^2`` over segment s beyond progress x, the characteristic held at ``own``."""
@@ -653,20 +683,20 @@ class PSMStreamingGrader(StreamingGrader):
         if lean > self._lean_max:
             self._lean_max = lean
 
-    def _scalar_value(self, k: int, kind: str, entry: Any, tau: float) -> float | None:
-        """A scalar family's value so far, or None while it is unknown."""
+    def _scalar_value(self, k: int, kind: str, entry: Any, tau: float, ended: bool) -> float | None:
+        """A scalar family's value so far (``ended``: if the movement ended here), or None while unknown."""
         if kind == "anatomical_range":
-            return self._tail_change(k) if self._settled else None
+            return self._tail_change(k) if ended else None
         if kind == "tempo":
             return math.log(max(tau, 1e-6))
         if kind == "start_angles":
             return self._start[_ELEVATION if entry.dim == 0 else _ELBOW]
         return self._lean_max
 
-    def _aggregate(self) -> tuple[float, dict[str, float]]:
+    def _aggregate(self, z: list[float]) -> tuple[float, dict[str, float]]:
         breakdown = {}
         for group, members in zip(self._group_names, self._members):
-            values = [self._z[i] for i in members if self._z[i] == self._z[i]]  # not NaN
+            values = [z[i] for i in members if z[i] == z[i]]  # not NaN
             if not values:
                 continue
             if self._aggregation == "log_mean":
@@ -693,7 +723,7 @@ class PSMStreamingGrader(StreamingGrader):
         return out
 
     # -- messages -------------------------------------------------------------------------
-    def _fire(self, k: int, t: float, breakdown: dict[str, float]) -> list[StreamMessage]:
+    def _fire(self, k: int, t: float, breakdown: dict[str, float], z: list[float]) -> list[StreamMessage]:
         fired: list[StreamMessage] = []
         done = None
         for group, value in breakdown.items():
@@ -706,20 +736,20 @@ class PSMStreamingGrader(StreamingGrader):
                 continue
             if len(self._messages) + len(fired) >= self._max_messages:
                 break
-            fired.append(StreamMessage(group, self._text(k, group, value / threshold), t, self._x_now))
+            fired.append(StreamMessage(group, self._text(k, group, value / threshold, z), t, self._x_now))
         return fired
 
-    def _text(self, k: int, group: str, severity: float) -> str:
+    def _text(self, k: int, group: str, severity: float, z: list[float]) -> str:
         """The offline wording of a flagged group: the family's sentence at its worst basis so far."""
         g = self._group_names.index(group)
         c = self._committed
         interval = None
         if self._distributed_count[g]:
             interval = flagged_interval(self._x_history[:c], self._density[:c, g], 0.0, 1.0)
-        members = [i for i in self._members[g] if not math.isnan(self._z[i])]
+        members = [i for i in self._members[g] if not math.isnan(z[i])]
         text = None
         if members:
-            index = max(members, key=lambda i: self._z[i])
+            index = max(members, key=lambda i: z[i])
             entry = self._entries[index]
             family = self.evaluator.families[entry.source]
             basis = self.evaluator._entry_basis(entry)
@@ -728,7 +758,7 @@ class PSMStreamingGrader(StreamingGrader):
                 _, own, desired = self._worst[entry.key][entry.segment]
             else:
                 kind = next(kind for i, kind, _, _ in self._scalars if i == index)
-                own = self._scalar_value(k, kind, entry, float(self._t[k] - self._t[0]))
+                own = self._scalar_value(k, kind, entry, float(self._t[k] - self._t[0]), z is not self._z)
                 desired = next(d for i, _, _, d in self._scalars if i == index)
             if own is not None:
                 text = family.feedback_text(basis, float(own), float(desired), demo)
