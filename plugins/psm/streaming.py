@@ -96,7 +96,6 @@ from typing import Any
 
 import numpy as np
 
-import psmkit
 from psmkit.anatomy import START_SAMPLES
 from psmkit.demonstration import MIN_SAMPLES
 from psmkit.errors import ConfigError, UnsupportedError
@@ -763,8 +762,3 @@ class PSMStreamingGrader(StreamingGrader):
             if own is not None:
                 text = family.feedback_text(basis, float(own), float(desired), demo)
         return message(Finding(group, severity, interval, text=text))
-
-
-def stream_grader(evaluator: Any, **options: Any) -> psmkit.streaming.StreamingGrader:
-    """``PSMStreamingGrader(evaluator, **options)`` (what ``PSMPenalty.stream`` returns)."""
-    return PSMStreamingGrader(evaluator, **options)
