@@ -24,8 +24,9 @@ get a generic message.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -178,8 +179,16 @@ def message(finding: Finding) -> str:
 
 
 def feedback(findings: Sequence[Finding], max_messages: int | None = 3) -> list[str]:
-    """Messages for the flagged findings (severity > 1), worst first."""
+    """Messages for the flagged findings (severity > 1), worst first; a message that says what an
+    earlier one said (two groups seeing one lean) is given once."""
     flagged = sorted((f for f in findings if f.severity > 1.0), key=lambda f: -f.severity)
-    if max_messages is not None:
-        flagged = flagged[:max_messages]
-    return [message(f) for f in flagged]
+    messages: list[str] = []
+    said: set[str] = set()
+    for finding in flagged:
+        # the same sentence but for its numbers and where: the same finding seen by two groups
+        core = re.sub(r"\d+", "#", message(replace(finding, interval=None)))
+        if core in said:
+            continue
+        said.add(core)
+        messages.append(message(finding))
+    return messages if max_messages is None else messages[:max_messages]

@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from psmkit.demonstration import Demonstration  # noqa: E402
-from psmkit.interfaces import Evaluation, TrajectoryModel  # noqa: E402
+from psmkit.interfaces import Evaluation  # noqa: E402
 
 __all__ = ["reproduction_figure", "penalties_figure", "feedback_figure", "sweep_figure"]
 
@@ -123,44 +123,37 @@ def feedback_figure(
     exercise: str,
     demo: Demonstration,
     evaluation: Evaluation,
-    model: TrajectoryModel,
     path: Path,
-    characteristic: str = "direction",
-) -> Path | None:
-    """A characteristic of the model's reproduction (from the demonstration's start to its goal)
-    and of the demonstration against the phase, and the demonstration's instantaneous penalty,
-    with the feedback messages under it. None if the model has no characteristic space."""
-    space = model.characteristic_space()
-    if space is None:
-        return None
-    trajectory = model.reproduce(demo.q_smooth[0], demo.q_smooth[-1])
-    reproduced = Demonstration(
-        t=trajectory.t, q=trajectory.q, joint_names=trajectory.joint_names, name=f"{model.name} reproduction"
-    )
-    low, high = space.own_range(reproduced)
-    x = np.linspace(low, high, 200)
+    groups: int = 4,
+) -> Path:
+    """Where along the movement an execution deviates, and by how much per group, with its feedback.
+
+    Left: the instantaneous penalty of the ``groups`` groups with the largest penalties along
+    the evaluator's progress; right: every group's penalty; under them the messages.
+    """
     fig = plt.figure(figsize=(10, 5.2))
-    grid = fig.add_gridspec(2, 2, height_ratios=[4, 1.3])
+    grid = fig.add_gridspec(2, 2, height_ratios=[4, 1.3], width_ratios=[3, 2])
     left = fig.add_subplot(grid[0, 0])
-    for dim, name in enumerate(space.dimension_names):
-        line = left.plot(x, space.expert_values(reproduced, characteristic, dim, x), lw=1.5, label=f"{model.name} reproduction, {name}")[0]
-        left.plot(x, space.expert_values(demo, characteristic, dim, x), color=line.get_color(), ls="--", lw=1.2, label=f"demonstration, {name}")
-    left.set_xlabel("phase x [rad]")
-    left.set_ylabel(f"{characteristic} d q'_i / dx" if characteristic == "direction" else characteristic)
+    ranked = sorted(evaluation.curves, key=lambda g: -evaluation.breakdown.get(g, 0.0))[:groups]
+    for group in ranked:
+        curve = evaluation.curves[group]
+        line = left.plot(curve.phase, curve.values, lw=1.5, label=group.replace("_", " "))[0]
+        left.fill_between(curve.phase, 0, curve.values, color=line.get_color(), alpha=0.15)
+    left.set_xlabel("progress along the movement (1: the end of the reference's range)")
+    left.set_ylabel("instantaneous penalty")
     left.set_title(f"{exercise}: {demo.name} ({demo.metadata.get('error') or demo.label})", fontsize=9)
-    left.legend(fontsize=6, ncol=2)
+    if ranked:
+        left.legend(fontsize=7)
     left.grid(alpha=0.3)
     right = fig.add_subplot(grid[0, 1])
-    curve = evaluation.curves.get(characteristic)
-    if curve is not None:
-        right.plot(curve.phase, curve.values, color="tab:red")
-        right.fill_between(curve.phase, 0, curve.values, color="tab:red", alpha=0.2)
-    right.set_xlabel("phase x [rad]")
-    right.set_ylabel(f"instantaneous penalty, {characteristic} bases")
-    right.grid(alpha=0.3)
+    names = sorted(evaluation.breakdown, key=lambda g: evaluation.breakdown[g])
+    right.barh(range(len(names)), [evaluation.breakdown[g] for g in names], color="tab:red", alpha=0.7)
+    right.set_yticks(range(len(names)), [g.replace("_", " ") for g in names], fontsize=7)
+    right.set_xlabel("group penalty, ln(1 + mean z)")
+    right.grid(alpha=0.3, axis="x")
     text = fig.add_subplot(grid[1, :])
     text.axis("off")
-    messages = evaluation.feedback[:4] or ["(no feedback: every characteristic within the therapist's spread)"]
+    messages = evaluation.feedback[:4] or ["(no feedback: every group within the reference's range)"]
     text.text(0.0, 1.0, "\n".join(textwrap.shorten(m, 130) for m in messages), va="top", fontsize=8, family="monospace")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

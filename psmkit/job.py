@@ -259,9 +259,8 @@ def _write_figures(
             chosen = _feedback_example(demos, evaluations, positive_label, feedback_example)
             if chosen is None:
                 continue
-            path = feedback_figure(exercise, chosen[0], chosen[1], trained.model, output_dir / f"feedback_{exercise}.png")
-            if path is not None:
-                written[f"feedback/{exercise}"] = path.name
+            path = feedback_figure(exercise, chosen[0], chosen[1], output_dir / f"feedback_{exercise}.png")
+            written[f"feedback/{exercise}"] = path.name
     if evaluation:
         path = penalties_figure(evaluation, output_dir / "penalties.png", negative_label, positive_label)
         written["penalties"] = path.name

@@ -18,7 +18,7 @@ experiment:
   figures: true
   # the feedback figure explains the worst erroneous execution whose metadata match
   # this (the built-in set labels its errors; null: the worst erroneous execution)
-  feedback_example: {error: path_drift}
+  feedback_example: {error: trunk_lean}
   reproduction:
     baselines: [dmp, gmm]
     # correct demonstrations reproduced per exercise (null: all of them)
