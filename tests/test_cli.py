@@ -199,7 +199,7 @@ def test_builtin_baselines_end_to_end(tmp_path, capsys):
     assert score > 0.75  # DTW to the nearest therapist demonstration separates the synthetic errors
     with (eval_dir / "evaluations.csv").open() as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == 94 and {r["label"] for r in rows} == {"therapist", "correct", "erroneous"}
+    assert len(rows) == 16 and {r["label"] for r in rows} == {"therapist", "correct", "erroneous"}
     rep_dir, rep_run = run_dir(tmp_path, "reproduce")
     assert main(["reproduce", model, data, "demo_index=3", "constraints=phase_velocity_limit", rep_run]) == 0
     out = capsys.readouterr().out
@@ -222,7 +222,7 @@ def test_main_job_on_the_quick_preset_writes_every_table_and_figure(tmp_path, ca
     assert result["n_demonstrations"] == {"correct": 49, "erroneous": 42}
     assert 0.5 < result["auroc"] <= 1.0
     assert metrics["components"]["model"]["name"] == "psm"
-    assert metrics["components"]["learner"] == {"name": "consistency"}
+    assert metrics["components"]["learner"] == {"name": "consistency", "shrinkage": 0.5}
     assert len(metrics["components"]["objectives"]) == 5
     reproduction = metrics["reproduction"]["lateral_raise"]
     assert set(reproduction["models"]) == {"psm", "dmp", "gmm"}
