@@ -10,7 +10,7 @@
                                               grade a recording sample by sample, live, then offline
     psmkit run [OVERRIDES]                    the main job: train and grade each exercise, write a report
     psmkit summarize DIR                      gather the metrics.json files under DIR into one table
-    psmkit plugins [--json]                   list registered plugins, and those that failed to load
+    psmkit plugins [--json] [-v]              list registered plugins, and those that failed to load
     psmkit plugins --check [--only NAME]      run the plugin contract tests (psmkit.testing) over them
 
 ``train``, ``evaluate``, ``reproduce``, ``replay`` and ``run`` are Hydra apps composed
@@ -33,6 +33,7 @@ import contextlib
 import csv
 import json
 import os
+import re
 import sys
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -86,9 +87,9 @@ def _train(
         table.add_row("weights", f"{len(trained.weights.weights)} bases, learner {trained.weights.learner}")
     table.add_row("evaluator", trained.evaluator.name if trained.evaluator else "none")
     console.print(table)
-    console.print(f"model saved to {_shown(path)}")
+    print(f"model saved to {_shown(path)}")
     same_data = " ".join(o for o in overrides if o.lstrip("+~").startswith(("dataset", "hydra.searchpath")))
-    console.print(f"grade with it:  psmkit evaluate model_path={_shown(path)} {same_data}".rstrip())
+    print(f"grade with it:  psmkit evaluate model_path={_shown(path)} {same_data}".rstrip())
 
 
 def _overrides_group(overrides: Sequence[str], group: str) -> bool:
@@ -138,7 +139,7 @@ def _evaluate(
     if score is not None:
         console.print(f"AUROC correct vs erroneous: {score:.3f}")
     csv_path, json_path = write_evaluations(evaluations, output_dir, rows)
-    console.print(f"wrote {_shown(csv_path)} and {_shown(json_path)}")
+    print(f"wrote {_shown(csv_path)} and {_shown(json_path)}")
 
 
 def _reproduce(
@@ -170,7 +171,7 @@ def _reproduce(
     )
     for report in (trajectory.info.get("verification") or {}).values():
         print(report.table())  # plain: a rich console would wrap the wide table
-    console.print(f"trajectory written to {_shown(path)}")
+    print(f"trajectory written to {_shown(path)}")
 
 
 def _replay_view(grader: Any, state: Any, demo: Any, messages: Sequence[Any]) -> Any:
@@ -335,7 +336,9 @@ def _run(
             console.print(
                 "mean duration [s] under limits: " + ", ".join(f"{name} {value:.3g}" for name, value in limited.items())
             )
-    console.print(f"report: {_shown(output_dir / REPORT_FILE)}  metrics: {_shown(output_dir / METRICS_FILE)}")
+    # plain prints: a terminal of any width keeps paths whole, ready to paste
+    print(f"report: {_shown(output_dir / REPORT_FILE)}  html: {_shown(output_dir / 'report.html')}")
+    print(f"metrics: {_shown(output_dir / METRICS_FILE)}")
 
 
 HydraTask = Callable[[dict[str, Any], Path, Sequence[str], Registry], None]
@@ -651,11 +654,15 @@ def _summarize(argv: list[str]) -> int:
                     extra.append(f"{key}_{name}")
         rows.append(row)
     columns = ["run", "overrides", "mean_auroc", *(f"auroc_{e}" for e in exercises), *extra]
-    table = Table(title=f"{len(rows)} runs under {directory}")
-    for column in columns:
-        table.add_column(column, justify="left" if column in ("run", "overrides") else "right")
+    rows.sort(key=lambda row: _natural(row["run"]))
+    # the terminal shows a few named columns (80 columns wide); summary.csv holds every one
+    shown = ["run", "overrides", "mean_auroc", *(c for c in extra if c.startswith("rmse_"))][:6]
+    table = Table(title=f"{len(rows)} runs under {directory} (every column: summary.csv)")
+    for column in shown:
+        table.add_column(column.replace("_", " "), justify="left" if column in ("run", "overrides") else "right",
+                         overflow="fold")
     for row in rows:
-        table.add_row(*("n/a" if row.get(c) is None else f"{row[c]:.3f}" if isinstance(row[c], float) else str(row[c]) for c in columns))
+        table.add_row(*("n/a" if row.get(c) is None else f"{row[c]:.3f}" if isinstance(row[c], float) else str(row[c]) for c in shown))
     _console().print(table)
     out = directory / "summary.csv"
     with out.open("w", newline="") as handle:
@@ -667,6 +674,11 @@ def _summarize(argv: list[str]) -> int:
     figure = sweep_figure(rows, directory / "summary.png")
     print(f"wrote {out} and {figure}")
     return 0
+
+
+def _natural(name: str) -> list[Any]:
+    """Sort key putting run 2 before run 10."""
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)]
 
 
 PLAIN_COMMANDS: dict[str, Callable[[list[str]], int]] = {"plugins": _plugins, "summarize": _summarize}
