@@ -74,7 +74,11 @@ def _check_arm_bounds(q: np.ndarray, joints: Sequence[str], source: str) -> None
         bound = ARM_JOINT_BOUNDS.get(joint)
         if bound is None or not q.size:
             continue
-        largest = float(np.nanmax(np.abs(q[:, column])))
+        magnitudes = np.abs(q[:, column])
+        magnitudes = magnitudes[np.isfinite(magnitudes)]  # gaps are reported by Demonstration
+        if not magnitudes.size:
+            continue
+        largest = float(magnitudes.max())
         if largest > bound + ARM_BOUND_MARGIN:
             raise LooksLikeDegreesError(
                 f"{source}: |{joint}| reaches {largest:.4g}, more than {bound:.4g} rad, its bound in "

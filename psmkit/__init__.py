@@ -51,6 +51,7 @@ from psmkit.interfaces import (
     check_constraint_support,
     check_learner_support,
 )
+from psmkit.job import run_experiment
 from psmkit.registry import Registry, load_registry
 from psmkit.streaming import StreamingGrader, StreamMessage, StreamState, stream
 
@@ -69,6 +70,7 @@ __all__ = [
     "load_model",
     "reproduce",
     "train",
+    "run_experiment",
     "training_set",
     "split_training",
     "stream",

@@ -42,7 +42,13 @@ from psmkit.interfaces import (
     check_constraint_support,
     check_learner_support,
 )
-from psmkit.model_io import component_arrays, read_model_files, require_plugin, write_model_files
+from psmkit.model_io import (
+    component_arrays,
+    read_model_files,
+    require_plugin,
+    require_plugins,
+    write_model_files,
+)
 from psmkit.options import create_component
 from psmkit.registry import Registry, load_registry
 from psmkit_conf.defaults import component_defaults
@@ -147,13 +153,14 @@ def load_dataset(name: str | None = None, *, registry: Registry | None = None, *
     name = name or DEFAULTS["dataset"]["name"]
     source = create_component(registry, "dataset", name, options)
     demos = source.load()
+    # each reason once, in the log (the console and run.log of a command); one warning for the count
     for item in source.dropped:
-        log.warning("dataset %s dropped %s: %s", name, item.name, item.reason)
+        log.info("dataset %s dropped %s: %s", name, item.name, item.reason)
     if source.dropped:
         warnings.warn(
-            f"dataset {name!r} dropped {len(source.dropped)} item(s): "
-            + "; ".join(f"{d.name}: {d.reason}" for d in source.dropped[:5])
-            + (" ..." if len(source.dropped) > 5 else ""),
+            f"dataset {name!r} dropped {len(source.dropped)} item(s), kept {len(demos)}; "
+            "each reason is logged (by a command, to the log file in its run directory) and listed in "
+            "DemonstrationSet.dropped",
             stacklevel=2,
         )
     if not demos:
@@ -207,7 +214,18 @@ class TrainedModel:
             arrays["weights/values"] = np.asarray(self.weights.weights, dtype=float)
         from psmkit import __version__
 
-        metadata = {"psmkit_version": __version__, "components": components, "weights": weights, "config": self.config}
+        # every plugin loading needs, with where it came from, so a missing one is named with its distribution
+        plugins = [{"kind": kind, "name": c["plugin"], "distribution": c["distribution"], "version": c["version"]}
+                   for kind, c in components.items()]
+        for spec in self.config.get("objectives") or []:
+            name = spec["name"] if isinstance(spec, Mapping) else str(spec)
+            registration = registry.registration("objective", name)
+            plugins.append({"kind": "objective", "name": name, "distribution": registration.distribution,
+                            "version": registration.version})
+        metadata = {
+            "psmkit_version": __version__, "components": components, "plugins": plugins,
+            "weights": weights, "config": self.config,
+        }
         return write_model_files(path, metadata, arrays)
 
 
@@ -269,6 +287,7 @@ def load_model(path: str | Path, *, registry: Registry | None = None) -> Trained
     """
     registry = registry or load_registry()
     metadata, arrays = read_model_files(path)
+    require_plugins(registry, metadata.get("plugins") or [], path)
     components = metadata.get("components", {})
     model_info = components.get("model")
     if model_info is None:

@@ -16,7 +16,7 @@
 ``train``, ``evaluate``, ``reproduce``, ``replay`` and ``run`` are Hydra apps composed
 from the config groups in ``conf/`` (installed as the package
 ``psmkit_conf``): overrides such as ``model=dmp dataset.exercise=scaption``,
-multirun (``-m learner=consistency,uniform``), ``--cfg job``, ``--help``
+multirun (``-m evaluator.tolerance_scale=0.5,1,2``), ``--cfg job``, ``--help``
 and ``hydra/launcher=joblib`` work as in any Hydra app. Each run writes
 into Hydra's run directory (``outputs/<date>/<time>``, or
 ``multirun/<date>/<time>/<job>`` for sweeps). ``summarize`` and ``plugins``
@@ -88,8 +88,8 @@ def _train(
     table.add_row("evaluator", trained.evaluator.name if trained.evaluator else "none")
     console.print(table)
     print(f"model saved to {_shown(path)}")
-    same_data = " ".join(o for o in overrides if o.lstrip("+~").startswith(("dataset", "hydra.searchpath")))
-    print(f"grade with it:  psmkit evaluate model_path={_shown(path)} {same_data}".rstrip())
+    # the model records its dataset settings, and evaluate grades those unless told otherwise
+    print(f"grade with it:  psmkit evaluate model_path={_shown(path)}")
 
 
 def _overrides_group(overrides: Sequence[str], group: str) -> bool:
@@ -98,6 +98,16 @@ def _overrides_group(overrides: Sequence[str], group: str) -> bool:
         if key == group or key.startswith(group + "."):
             return True
     return False
+
+
+def _model_dataset(config: dict[str, Any], trained: Any, overrides: Sequence[str]) -> dict[str, Any]:
+    """The config grading the dataset recorded with the model unless the user chose another."""
+    from psmkit.runconfig import dataset_for_model
+
+    config, note = dataset_for_model(config, trained, [o.split("=", 1)[0] for o in overrides])
+    if note:
+        print(note)
+    return config
 
 
 def _evaluate(
@@ -115,6 +125,7 @@ def _evaluate(
 
     console = _console()
     trained = load_model_from_config(config, registry=registry)
+    config = _model_dataset(config, trained, overrides)
     demos = load_dataset_from_config(config, registry=registry)
     evaluations = evaluate_from_config(
         config,
@@ -156,6 +167,7 @@ def _reproduce(
 
     console = _console()
     trained = load_model_from_config(config, registry=registry)
+    config = _model_dataset(config, trained, overrides)
     demos = load_dataset_from_config(config, registry=registry)
     trajectory, demo = reproduce_from_config(config, trained, demos, registry=registry)
     path = write_trajectory_csv(trajectory, output_dir / "trajectory.csv")
@@ -221,6 +233,7 @@ def _replay(
         raise ConfigError(f"speed must be a number >= 0 (1 real time, 0 as fast as possible), got {speed!r}")
     console = _console()
     trained = load_model_from_config(config, registry=registry)
+    config = _model_dataset(config, trained, overrides)
     demos = load_dataset_from_config(config, registry=registry)
     index = config.get("demo_index", 0)
     if not isinstance(index, int) or not 0 <= index < len(demos):
@@ -378,6 +391,45 @@ def _hydra_app(command: str) -> Callable[[], Any]:
     return hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name=CONFIG_NAME)(task)
 
 
+#: What each Hydra command does, printed above Hydra's list of groups and keys by ``--help``.
+COMMAND_HELP: dict[str, str] = {
+    "train": """psmkit train: learn a model from a dataset's therapist demonstrations and save it.
+
+Writes model/ (model.json and arrays) into the run directory and prints the
+command that grades with it. Choose the pieces with group=option:
+  psmkit train dataset.exercise=scaption
+  psmkit train model=dmp evaluator=dtw
+  psmkit train dataset=uiprmd dataset.root=/data/UI-PRMD dataset.movement=m07""",
+    "evaluate": """psmkit evaluate: grade every demonstration of a dataset with a saved model.
+
+Needs model_path=DIR (the model/ folder that train wrote). Grades the dataset the
+model was trained on unless dataset keys are given; prints each penalty and its top
+feedback, the AUROC of correct against erroneous, and writes evaluations.csv/.json.
+  psmkit evaluate model_path=outputs/<date>/<time>/model
+  psmkit evaluate model_path=DIR evaluator=dtw      (fits another evaluator afresh)""",
+    "reproduce": """psmkit reproduce: move from a demonstration's first pose to its last with a saved model.
+
+Needs model_path=DIR. demo_index=N chooses the demonstration; constraints= adds
+limits (phase_velocity_limit, robot_limits) and prints the peak-to-limit table.
+Writes trajectory.csv (time [s], joint angles [rad]).
+  psmkit reproduce model_path=DIR demo_index=3 constraints=robot_limits""",
+    "replay": """psmkit replay: grade one recording sample by sample, as a live session would.
+
+Needs model_path=DIR. demo_index=N chooses the recording; speed=1.0 replays in real
+time, speed=0 as fast as possible. Shows each message as it is emitted, then the
+offline grade of the whole recording.
+  psmkit replay model_path=DIR demo_index=5 speed=0""",
+    "run": """psmkit run: the main job. For each exercise of the dataset: learn from the therapist,
+reproduce the demonstrations (against the DMP and GMM baselines), grade every correct and
+erroneous execution (against the DTW and GMM-likelihood baselines, within a person, across
+people and on a cohort), then write report.md, report.html, metrics.json and figures/.
+  psmkit run                                     the built-in set, about a minute
+  psmkit run experiment=quick                    one exercise, a few seconds
+  psmkit run dataset=uiprmd dataset.root=/data/UI-PRMD
+  psmkit run -m evaluator.tolerance_scale=0.5,1,2   a sweep; then psmkit summarize multirun/...""",
+}
+
+
 # Hydra's options that take a value (the next token, unless given as --option=value).
 _HYDRA_VALUE_OPTIONS = {
     "--cfg", "-c", "--package", "-p", "--config-path", "-cp", "--config-name", "-cn",
@@ -421,6 +473,9 @@ def _run_hydra(command: str, argv: list[str]) -> int:
     options, overrides = _split_hydra_arguments(argv)
     if not any(a.startswith("hydra.job.name=") for a in overrides):
         overrides.append(f"hydra.job.name={command}")
+    if {"--help", "-h"} & set(options):
+        print(COMMAND_HELP[command] + "\n")
+        overrides.append("hydra.help.header='Its options: group=option chooses a plugin, key=value sets an option.'")
     saved_argv = sys.argv
     sys.argv = [f"psmkit {command}", *options, *overrides]
     try:
@@ -655,14 +710,22 @@ def _summarize(argv: list[str]) -> int:
         rows.append(row)
     columns = ["run", "overrides", "mean_auroc", *(f"auroc_{e}" for e in exercises), *extra]
     rows.sort(key=lambda row: _natural(row["run"]))
-    # the terminal shows a few named columns (80 columns wide); summary.csv holds every one
+    # the terminal shows a few named columns (80 columns wide) and only the overrides that
+    # tell the runs apart; summary.csv holds every column and every override
+    common = set.intersection(*(set(row["overrides"].split()) for row in rows)) if len(rows) > 1 else set()
     shown = ["run", "overrides", "mean_auroc", *(c for c in extra if c.startswith("rmse_"))][:6]
-    table = Table(title=f"{len(rows)} runs under {directory} (every column: summary.csv)")
+    # plain lines above the table: a path or an override is never folded
+    print(f"{len(rows)} runs (every column of each: summary.csv)")
+    print(f"under {directory}")
+    if common:
+        print(f"all with {' '.join(sorted(common))}")
+    table = Table()
     for column in shown:
-        table.add_column(column.replace("_", " "), justify="left" if column in ("run", "overrides") else "right",
+        table.add_column(column.replace("_", "\n"), justify="left" if column in ("run", "overrides") else "right",
                          overflow="fold")
     for row in rows:
-        table.add_row(*("n/a" if row.get(c) is None else f"{row[c]:.3f}" if isinstance(row[c], float) else str(row[c]) for c in shown))
+        cells = dict(row, overrides=" ".join(o for o in row["overrides"].split() if o not in common))
+        table.add_row(*("n/a" if cells.get(c) is None else f"{cells[c]:.3f}" if isinstance(cells[c], float) else str(cells[c]) for c in shown))
     _console().print(table)
     out = directory / "summary.csv"
     with out.open("w", newline="") as handle:
@@ -684,6 +747,11 @@ def _natural(name: str) -> list[Any]:
 PLAIN_COMMANDS: dict[str, Callable[[list[str]], int]] = {"plugins": _plugins, "summarize": _summarize}
 
 
+def _show_warning(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -> None:
+    """One line per warning: a user of the command line has no use for psmkit's source line."""
+    print(f"warning: {message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``psmkit`` command line; return the exit code.
 
@@ -699,6 +767,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"psmkit {__version__}")
         return 0
     command, rest = arguments[0], arguments[1:]
+    warnings.showwarning = _show_warning
     if command in PLAIN_COMMANDS:
         try:
             return PLAIN_COMMANDS[command](rest)

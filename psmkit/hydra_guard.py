@@ -23,18 +23,35 @@ from typing import Any
 
 import hydra._internal.hydra as hydra_internal
 from hydra._internal.config_loader_impl import ConfigLoaderImpl
-from hydra.errors import CompactHydraException
+from hydra.errors import CompactHydraException, HydraException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from psmkit.config_guard import unsafe_entries
 from psmkit.errors import ConfigError, UnsafeConfigError
 
-__all__ = ["RefusedConfigError", "GuardedConfigLoader", "check_config", "guarded", "resolved"]
+__all__ = ["CompositionError", "RefusedConfigError", "GuardedConfigLoader", "check_config", "guarded", "resolved"]
 
 
 class RefusedConfigError(UnsafeConfigError, CompactHydraException):
     """An unsafe config; Hydra prints a compact exception's message without a traceback."""
+
+
+class CompositionError(ConfigError, CompactHydraException):
+    """Overrides Hydra cannot compose (``evaluator=null``), reported in one line."""
+
+
+def _composition_error(error: Exception, overrides: list[str]) -> CompositionError:
+    message = str(error).replace("\n", " ")
+    if "Got NoneType" in message:
+        nulls = [o for o in overrides if o.split("=", 1)[-1].strip().lower() in ("null", "none", "~")]
+        groups = [o.split("=", 1)[0].lstrip("+") for o in nulls] or ["<group>"]
+        hint = ", ".join(f"'~{group}'" for group in groups)
+        return CompositionError(
+            f"{', '.join(nulls) or 'an override'}: a config group takes the name of one of its options, not null; "
+            f"to go without it, remove the group with {hint} (psmkit plugins lists the options)"
+        )
+    return CompositionError(f"the overrides {overrides} do not compose: {message}")
 
 
 def check_config(config: Any, source: str) -> None:
@@ -76,8 +93,13 @@ class GuardedConfigLoader(ConfigLoaderImpl):
         return result
 
     def load_configuration(self, *args: Any, **kwargs: Any) -> DictConfig:
-        config = super().load_configuration(*args, **kwargs)
         overrides = kwargs.get("overrides", args[1] if len(args) > 1 else [])
+        try:
+            config = super().load_configuration(*args, **kwargs)
+        except HydraException:
+            raise
+        except (ValueError, TypeError) as error:  # Hydra would print these with a full traceback
+            raise _composition_error(error, list(overrides)) from None
         check_config(config, f"composed with the overrides {list(overrides)}")
         return config
 

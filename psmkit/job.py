@@ -21,6 +21,7 @@ writes into the run directory:
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -83,7 +84,7 @@ def _exercise_groups(
 
 def run_experiment(
     config: Mapping[str, Any],
-    output_dir: Path,
+    output_dir: str | os.PathLike[str],
     *,
     registry: Registry | None = None,
     progress: ProgressCallback | None = None,
@@ -98,8 +99,8 @@ def run_experiment(
         ``feedback_example`` (metadata the feedback figure's execution should match,
         e.g. ``{error: path_drift}``), ``reproduction`` (see :func:`psmkit.experiments.reproduction_study`; null
         skips experiment 1) and ``evaluation`` (``baselines``: evaluator names).
-    output_dir : Path
-        The run directory.
+    output_dir : str or path-like
+        The run directory, created if missing.
     progress : callable, optional
         ``progress(description, completed, total)`` after each step.
 
@@ -111,6 +112,7 @@ def run_experiment(
     from psmkit.experiments import evaluation_study, reproduction_study
 
     started = time.perf_counter()
+    output_dir = Path(output_dir)
     experiment = dict(config.get("experiment") or {})
     negative_label = experiment.get("negative_label", "correct")
     positive_label = experiment.get("positive_label", "erroneous")

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from psmkit.errors import ModelFormatError, PluginNotFoundError
+from psmkit.errors import ModelFormatError, PluginNotFoundError, PsmkitError
 from psmkit.npz_reader import read_npz
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "READABLE_VERSIONS", "write_model_files", "read_model_files"]
@@ -199,6 +199,32 @@ def component_arrays(arrays: dict[str, np.ndarray], component: str) -> dict[str,
     """The arrays of one component, with the ``component/`` prefix removed."""
     prefix = component + "/"
     return {key[len(prefix):]: value for key, value in arrays.items() if key.startswith(prefix)}
+
+
+def require_plugins(registry: Any, plugins: Any, path: Path | str) -> None:
+    """Refuse a model whose recorded plugins are not all installed, naming each one's distribution.
+
+    ``plugins`` is model.json's ``plugins`` list of ``{kind, name, distribution, version}``.
+    """
+    if not isinstance(plugins, list):
+        raise ModelFormatError(f"{path}: model.json's 'plugins' is a {type(plugins).__name__}, not a list")
+    missing = []
+    for entry in plugins:
+        if not isinstance(entry, dict) or not {"kind", "name"} <= set(entry):
+            raise ModelFormatError(f"{path}: model.json's 'plugins' holds {entry!r}, not {{kind, name, ...}}")
+        try:
+            installed = str(entry["name"]) in registry.names(str(entry["kind"]))
+        except (KeyError, PsmkitError):  # a kind this psmkit does not know
+            installed = False
+        if not installed:
+            version = f" {entry['version']}" if entry.get("version") else ""
+            source = f" (from {entry['distribution']}{version})" if entry.get("distribution") else ""
+            missing.append(f"the {entry['kind']} plugin {entry['name']!r}{source}")
+    if missing:
+        raise ModelFormatError(
+            f"model {path} needs {', '.join(missing)}, which {'is' if len(missing) == 1 else 'are'} not installed; "
+            "install the distribution (psmkit plugins lists what is installed)"
+        )
 
 
 def require_plugin(registry: Any, kind: str, name: str, path: Path | str) -> type:

@@ -23,6 +23,7 @@ never make psmkit run an arbitrary callable.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -44,6 +45,7 @@ __all__ = [
     "load_model_from_config",
     "evaluate_from_config",
     "reproduce_from_config",
+    "dataset_for_model",
 ]
 
 
@@ -200,3 +202,37 @@ def reproduce_from_config(
         registry=registry,
     )
     return trajectory, demo
+
+
+def dataset_for_model(
+    config: Mapping[str, Any], trained: TrainedModel, overridden: Sequence[str] = ()
+) -> tuple[dict[str, Any], str | None]:
+    """The config with the dataset a saved model should grade, and a note saying why.
+
+    A model records the dataset settings it was trained on. With no dataset key
+    among ``overridden`` (the dotted keys the user set, e.g. ``dataset.people``),
+    those recorded settings replace the configured dataset: grading a scaption
+    model on the default lateral raise would be silently wrong. With some keys
+    overridden on the same dataset, the recorded settings fill the others.
+    Switching to another dataset (``dataset=uiprmd``) keeps the configured one.
+    The note is None when nothing changed, else one line for the user.
+    """
+    recorded = trained.config.get("dataset")
+    configured = config.get("dataset")
+    if not isinstance(recorded, Mapping) or not isinstance(configured, Mapping) or "name" not in recorded:
+        return dict(config), None
+    keys = {key.lstrip("+~") for key in overridden}
+    if "dataset" in keys and configured.get("name") != recorded.get("name"):
+        return dict(config), (
+            f"the model was trained on dataset {recorded['name']!r}; grading dataset {configured.get('name')!r} as asked"
+        )
+    chosen = {k.split(".", 1)[1].split(".", 1)[0] for k in keys if k.startswith("dataset.")}
+    merged = {**copy.deepcopy(dict(recorded)), **{k: v for k, v in configured.items() if k in chosen}}
+    if merged == dict(configured):
+        return dict(config), None
+    differing = sorted(k for k in set(merged) | set(configured) if merged.get(k) != configured.get(k))
+    shown = ", ".join(f"{k}={merged.get(k)!r}" for k in differing if k in merged)
+    return {**config, "dataset": merged}, (
+        f"using the dataset settings recorded with the model ({shown}); override dataset.<key> to choose others"
+    )
+

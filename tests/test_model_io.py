@@ -142,7 +142,8 @@ def test_a_missing_plugin_is_named(tmp_path, trained):
     path = trained.save(tmp_path / "m")
     bare = psmkit.load_registry(autoload=False)
     with pytest.raises(
-        psmkit.ModelFormatError, match=r"needs the model plugin 'fake_model', which is not installed: no model named"
+        psmkit.ModelFormatError,
+        match=r"needs the model plugin 'fake_model', the evaluator plugin 'fake_distance', which are not installed",
     ):
         psmkit.load_model(path, registry=bare)
 

@@ -266,3 +266,18 @@ def test_a_broken_builtin_module_is_reported_and_the_others_still_load(monkeypat
     [failure] = registry.failures
     assert failure.plugin == "psmkit_plugins.no_such_builtin" and "ModuleNotFoundError" in failure.error
     assert "psm" in registry.names("model") and "synthetic" in registry.names("dataset")
+
+
+def test_a_model_trained_with_a_third_party_objective_needs_that_plugin_to_load(site, tmp_path, monkeypatch):
+    # docs/plugins.md "Saved models": loading needs every plugin the model used, else a
+    # ModelFormatError naming it; here the objective's plugin is installed, then blocked.
+    install_distribution("psmkit_example", site)
+    demos = psmkit.load_dataset("synthetic", exercise="lateral_raise", people=0)
+    objectives = [*psmkit.DEFAULTS["objectives"], {"name": "gentle_arrival", "desired": "zero"}]
+    trained = psmkit.train(demos, objectives=objectives, registry=psmkit.load_registry())
+    path = trained.save(tmp_path / "model")
+    assert "gentle_arrival[4]" in psmkit.load_model(path).weights.as_dict()
+    monkeypatch.setenv(BLOCK_ENV, "example")
+    with pytest.raises(psmkit.ModelFormatError) as refused:
+        psmkit.load_model(path)
+    assert "the objective plugin 'gentle_arrival' (from psmkit-example 0.1.0)" in str(refused.value)
