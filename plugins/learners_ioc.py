@@ -53,6 +53,7 @@ from psmkit.interfaces import (
     WeightLearningProblem,
     check_learner_support,
 )
+from psmkit.solver_output import quiet_highs
 
 __all__ = ["ReferenceLearner", "CuttingPlaneLearner", "TrajectoryMatchingLearner", "register"]
 
@@ -196,6 +197,7 @@ class CuttingPlaneLearner(WeightLearner):
         self.smoothing = float(smoothing)
 
     def learn(self, problem: WeightLearningProblem) -> LearnedWeights:
+        quiet_highs()  # its banner would land in the middle of the progress bar
         import cvxpy as cp
 
         expert = np.asarray(problem.expert_values, dtype=float)

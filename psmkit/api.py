@@ -330,6 +330,7 @@ def train(
     learner: Component | None = DEFAULTS["learner"],
     evaluator: Component | None = DEFAULTS["evaluator"],
     registry: Registry | None = None,
+    fallback_evaluator: bool | None = None,
     **model_options: Any,
 ) -> TrainedModel:
     """Fit a model, learn its basis weights and fit its default evaluator.
@@ -347,7 +348,14 @@ def train(
         Weight learner (default ``consistency``); None keeps uniform weights.
     evaluator : name, mapping or instance, optional
         Default evaluator fitted on the same demonstrations; None for none.
+    fallback_evaluator : bool, optional
+        If ``evaluator`` cannot grade this model (``Evaluator.supports_model``),
+        fit the model's own ``default_evaluator`` instead and log why; else such a
+        pair is a :class:`ConfigError`. Default: True when ``evaluator`` is left at
+        its default, False when it is chosen.
     """
+    if fallback_evaluator is None:
+        fallback_evaluator = evaluator is DEFAULTS["evaluator"]
     registry = registry or load_registry()
     training = training_set(demos)
     check_demonstration_set(training)
@@ -381,6 +389,12 @@ def train(
     if evaluator is not None:
         evaluator_obj, config["evaluator"] = _build(registry, "evaluator", evaluator)
         reason = evaluator_obj.supports_model(model_obj)
+        own = model_obj.default_evaluator
+        if reason is not None and fallback_evaluator and own and own != evaluator_obj.name:
+            log.warning("evaluator %s cannot grade model %s (%s); fitting the model's default evaluator %s",
+                        evaluator_obj.name, model_obj.name, reason, own)
+            evaluator_obj, config["evaluator"] = _build(registry, "evaluator", own)
+            reason = evaluator_obj.supports_model(model_obj)
         if reason is not None:
             raise ConfigError(f"evaluator {evaluator_obj.name!r} cannot grade model {model_obj.name!r}: {reason}")
         evaluator_obj.fit(training, model_obj)

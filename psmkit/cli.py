@@ -77,7 +77,9 @@ def _train(
 
     console = _console()
     demos = load_dataset_from_config(config, registry=registry)
-    trained = train_from_config(config, demos, registry=registry)
+    trained = train_from_config(
+        config, demos, registry=registry, fallback_evaluator=not _overrides_group(overrides, "evaluator")
+    )
     path = trained.save(output_dir / "model")
     table = Table(title="trained", show_header=False)
     table.add_row("model", trained.model.name)
@@ -308,7 +310,10 @@ def _run(
         def report(description: str, completed: int, total: int) -> None:
             progress.update(task, description=description, completed=completed, total=total)
 
-        metrics = run_experiment(config, output_dir, registry=registry, progress=report)
+        metrics = run_experiment(
+            config, output_dir, registry=registry, progress=report,
+            fallback_evaluator=not _overrides_group(overrides, "evaluator"),
+        )
     labels = metrics["labels"]
     table = Table(title=f"psmkit run {metrics['experiment']}: AUROC {labels['negative']} vs {labels['positive']}")
     for column in ("exercise", "AUROC", f"mean penalty {labels['negative']}", f"mean penalty {labels['positive']}", "train [s]"):

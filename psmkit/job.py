@@ -88,6 +88,7 @@ def run_experiment(
     *,
     registry: Registry | None = None,
     progress: ProgressCallback | None = None,
+    fallback_evaluator: bool = False,
 ) -> dict[str, Any]:
     """Run both experiments per exercise; write metrics, evaluations, figures and the report.
 
@@ -103,6 +104,10 @@ def run_experiment(
         The run directory, created if missing.
     progress : callable, optional
         ``progress(description, completed, total)`` after each step.
+    fallback_evaluator : bool
+        Let a configured evaluator that cannot grade the model give way to the
+        model's own default evaluator (the command line sets it when the user
+        did not choose the evaluator).
 
     Returns
     -------
@@ -147,7 +152,7 @@ def run_experiment(
         load_s = time.perf_counter() - clock
         advance(f"{exercise}: loaded {len(demos)} demonstrations")
         clock = time.perf_counter()
-        trained = train_from_config(config, demos, registry=registry)
+        trained = train_from_config(config, demos, registry=registry, fallback_evaluator=fallback_evaluator)
         train_s = time.perf_counter() - clock
         advance(f"{exercise}: trained {trained.model.name}")
         components = {k: v for k, v in trained.config.items() if k != "training_demonstrations"}

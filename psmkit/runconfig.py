@@ -113,12 +113,19 @@ def load_dataset_from_config(
 
 
 def train_from_config(
-    config: Mapping[str, Any], demos: Sequence[Demonstration], *, registry: Registry | None = None
+    config: Mapping[str, Any],
+    demos: Sequence[Demonstration],
+    *,
+    registry: Registry | None = None,
+    fallback_evaluator: bool = False,
 ) -> TrainedModel:
     """:func:`psmkit.train` with the configured model, objectives, learner and evaluator.
 
     The dataset's resolved settings (``DemonstrationSet.settings``) are kept
     in the trained model's config, so a saved model records what it was trained on.
+    With ``fallback_evaluator`` (the user did not choose the evaluator) a
+    configured evaluator that cannot grade the model gives way to the model's
+    own default evaluator.
     """
     model = component(config, "model")
     if model is None:
@@ -131,6 +138,7 @@ def train_from_config(
         learner=component(config, "learner") if "learner" in config else None,
         evaluator=component(config, "evaluator") if "evaluator" in config else None,
         registry=registry,
+        fallback_evaluator=fallback_evaluator,
     )
     if "dataset" not in trained.config and config.get("dataset") is not None:
         # demonstrations that did not come from load_dataset: keep at least the configured options

@@ -144,11 +144,6 @@ def test_identical_training_demonstrations_give_finite_weights_or_a_psmkit_error
     assert np.all(np.isfinite(trained.weights.weights))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 16 item 3, psm_penalty plugin: the default evaluator ignores joint names and grades "
-    "a demonstration whose joints are renamed as if they were the model's",
-)
 def test_the_default_evaluator_refuses_other_joint_names(trained):
     probe = minimum_jerk_demo(7, label="correct")
     renamed = probe.with_(joint_names=("a", "b", "c", "d"))

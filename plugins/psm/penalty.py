@@ -123,7 +123,7 @@ import numpy as np
 
 import psmkit
 from psmkit.anatomy import AnatomicalSpace
-from psmkit.errors import ConfigError, PhaseMonotonicityError, TooFewSamplesError
+from psmkit.errors import ConfigError, PhaseMonotonicityError, PoseError, TooFewSamplesError
 from psmkit.feedback import Finding, feedback, flagged_interval, learn_thresholds
 from psmkit.kinematics import ARM_JOINTS
 from psmkit.objectives import basis_integrals, shrunk_spread
@@ -291,7 +291,14 @@ class PSMPenalty(psmkit.Evaluator):
 
     def supports_model(self, model: Any) -> str | None:
         if self.anatomical:
-            return None  # it grades the demonstrations themselves: any model, or none
+            # it grades the demonstrations themselves: any model (or none) of the arm's joints
+            names = getattr(model, "joint_names", None) if model is not None else None
+            if names and set(names) != set(ARM_JOINTS):
+                return (
+                    f"psm_penalty's anatomical progress reads the arm joints {list(ARM_JOINTS)}; model "
+                    f"{model.name!r} moves {list(names)} (grade it with progress: phase, or dtw)"
+                )
+            return None
         if model is None or model.characteristic_space() is None or not getattr(model, "bases", None):
             return (
                 "psm_penalty grades with a trained model's characteristic space and bases (the psm): "
@@ -698,6 +705,12 @@ class PSMPenalty(psmkit.Evaluator):
     def score(self, demo: psmkit.Demonstration) -> psmkit.Evaluation:
         if not self._fitted:
             raise ConfigError("psm_penalty is used before fit(): train a model with it or call fit(demos, model)")
+        if tuple(demo.joint_names) != tuple(self.joint_names):
+            # the same angles under other names, or in another order, would be graded as the wrong joints
+            raise PoseError(
+                f"psm_penalty: demonstration {demo.name!r} has joints {list(demo.joint_names)}; it was fitted "
+                f"on {list(self.joint_names)}, in that order"
+            )
         skip = self._missing(demo)
         not_moving = self._check_moves(demo)
         own = self._own_range(demo)
