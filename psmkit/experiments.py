@@ -81,7 +81,7 @@ def _reproduce_all(
     result: dict[str, Any] = {
         "n": len(held_out),
         "n_failed": len(failures),
-        "failures": failures[:5],
+        "failures": failures,
         "rmse": float(np.mean(rmse)) if rmse else None,
         "rmse_all": rmse,
         "dtw": float(np.mean(dtw)) if dtw else None,
@@ -216,16 +216,20 @@ def evaluation_study(
         specs = {trained.evaluator.name: trained.config.get("evaluator") or trained.evaluator.name}
         specs.update({name: name for name in settings.get("baselines", []) if name not in specs})
         for name, spec in specs.items():
-            grade = _protocol_grader(spec, trained, registry)
+            refused: list[dict[str, str]] = []
+            grade = _protocol_grader(spec, trained, registry, refused)
             results[name]["protocols"] = protocol_auroc(sets, grade, negative_label, positive_label)
+            results[name]["refused"] = refused
     return {"evaluators": results, "_evaluations": scored, "_graded": graded}
 
 
-def _protocol_grader(spec: Any, trained: TrainedModel, registry: Registry) -> Any:
+def _protocol_grader(spec: Any, trained: TrainedModel, registry: Registry, refused: list[dict[str, str]]) -> Any:
     """``grading_set -> penalties``: the evaluator fitted on the set's training demonstrations.
 
     An evaluator that needs a model gets the configured model trained on them;
     one that grades the demonstrations themselves (``supports_model(None)`` is None) is fitted alone.
+    A set it refuses to train on, or a demonstration it refuses to grade, is
+    appended to ``refused`` as ``{protocol, person, item, reason}`` (and counts as NaN).
     """
     config = {k: v for k, v in trained.config.items() if k in ("model", "objectives", "learner")}
 
@@ -241,12 +245,16 @@ def _protocol_grader(spec: Any, trained: TrainedModel, registry: Registry) -> An
                 evaluator.fit(training, model)
         except PsmkitError as error:
             log.warning("grading protocol %s %s: %s", grading_set.protocol, grading_set.person, error)
+            refused.append({"protocol": grading_set.protocol, "person": str(grading_set.person),
+                            "item": "training set", "reason": f"{type(error).__name__}: {error}"})
             return [float("nan")] * len(grading_set.graded)
         penalties = []
         for demo in grading_set.graded:
             try:
                 penalties.append(float(evaluator.score(demo).penalty))
-            except PsmkitError:
+            except PsmkitError as error:
+                refused.append({"protocol": grading_set.protocol, "person": str(grading_set.person),
+                                "item": demo.name, "reason": f"{type(error).__name__}: {error}"})
                 penalties.append(float("nan"))
         return penalties
 

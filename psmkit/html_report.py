@@ -515,6 +515,7 @@ def write_html_report(
         "glance": glance,
         "glance_evaluators": evaluators,
         "exercises": sections,
+        "left_out": list(metrics.get("left_out") or []),
     }
     environment = jinja2.Environment(
         loader=jinja2.PackageLoader("psmkit", "templates"),

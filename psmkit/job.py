@@ -146,10 +146,13 @@ def run_experiment(
     evaluations_by_exercise: dict[str, list[Evaluation]] = {}
     figures: dict[str, str] = {}
     figure_data: list[tuple[str, Any, Any, Any]] = []
+    left_out: list[dict[str, str]] = []  # every item a stage did not use, with the reason
     for exercise, load in groups:
         clock = time.perf_counter()
         demos = load()
         load_s = time.perf_counter() - clock
+        left_out += [{"exercise": exercise, "stage": "dataset", "item": d.name, "reason": d.reason}
+                     for d in getattr(demos, "dropped", [])]
         advance(f"{exercise}: loaded {len(demos)} demonstrations")
         clock = time.perf_counter()
         trained = train_from_config(config, demos, registry=registry, fallback_evaluator=fallback_evaluator)
@@ -161,6 +164,10 @@ def run_experiment(
         if reproduction_settings:
             study = reproduction_study(exercise, demos, trained, reproduction_settings, registry=registry)
             reproduction[exercise] = {k: v for k, v in study.items() if not k.startswith("_")}
+            for model_name, result in study["models"].items():
+                left_out += [{"exercise": exercise, "stage": f"reproduction by {model_name}",
+                              "item": failure.split(": ", 1)[0], "reason": failure.split(": ", 1)[-1]}
+                             for failure in result.get("failures", [])]
             figure_data.append(("reproduction", exercise, study["_trajectories"], trained))
             advance(f"{exercise}: reproduced with {', '.join(study['models'])}")
         clock = time.perf_counter()
@@ -170,6 +177,9 @@ def run_experiment(
         )
         evaluate_s = time.perf_counter() - clock
         evaluation[exercise] = graded["evaluators"]
+        for evaluator_name, result in graded["evaluators"].items():
+            left_out += [{"exercise": exercise, "stage": f"grading by {evaluator_name} ({r['protocol']}, person {r['person']})",
+                          "item": r["item"], "reason": r["reason"]} for r in result.get("refused", [])]
         primary = trained.evaluator.name
         evaluations = graded["_evaluations"][primary]
         figure_data.append(("feedback", exercise, (graded["_graded"], evaluations), trained))
@@ -207,6 +217,7 @@ def run_experiment(
         "evaluation": evaluation,
         "summary": _summary(reproduction, evaluation),
         "figures": figures,
+        "left_out": left_out,
         "files": {"report": REPORT_FILE, "report_html": HTML_REPORT_FILE},
         "timings_s": {"total": time.perf_counter() - started},
     }

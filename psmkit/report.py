@@ -18,6 +18,11 @@ def _fmt(value: float | None, digits: int = 3) -> str:
     return "n/a" if value is None else f"{value:.{digits}f}"
 
 
+def _cell(text: str) -> str:
+    """Text safe in one Markdown table cell."""
+    return " ".join(str(text).split()).replace("|", "\\|")
+
+
 def write_report(metrics: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
     """Write the Markdown report of a run of the main job (tables, then the figures)."""
     negative = metrics["labels"]["negative"]
@@ -132,6 +137,11 @@ def write_report(metrics: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], 
     if flagged:
         lines += ["", f"## Feedback on the {positive} executions with the highest penalties", ""]
         lines += [f"- {r.get('exercise', '')} `{r['demonstration']}` ({r['penalty']:.4g}): {r['top_feedback']}" for r in flagged]
+    left_out = metrics.get("left_out") or []
+    if left_out:
+        lines += ["", f"## Left out, and why ({len(left_out)})", "",
+                  "| exercise | stage | item | reason |", "|---|---|---|---|"]
+        lines += [f"| {e['exercise']} | {e['stage']} | `{e['item']}` | {_cell(e['reason'])} |" for e in left_out]
     lines += ["", f"Files: `{METRICS_FILE}` (every number), `{EVALUATIONS_CSV}`, `{EVALUATIONS_JSON}`, the PNG figures.", ""]
     path.write_text("\n".join(lines))
     return path
