@@ -8,7 +8,9 @@ and every demonstration is streamed sample by sample through ``psmkit.stream``.
 
 1. Latency of ``update``: wall time (``perf_counter``) and the thread's CPU time
    (``thread_time``, which leaves out the time the OS gave to other processes),
-   median and 99th percentile over every sample.
+   median and 99th percentile over every sample, and over the samples at which the movement
+   has settled (``state.settled``: where the smoothness's spectrum of the recording so far is
+   computed, so they cost more than the samples of a moving arm).
 2. For each erroneous execution (``d.label == "erroneous"``, ``d.metadata["error"]``),
    the time from the start of the error to the first message, against the offline
    result (known at the end of the recording). The start of the error is
@@ -47,7 +49,7 @@ def run(rate: float, exercise: str) -> dict:
         by_exercise = defaultdict(list)
         for demo in demos:
             by_exercise[demo.metadata.get("exercise")].append(demo)
-        wall, cpu, errors = [], [], []
+        wall, cpu, errors, settled = [], [], [], []
         for group in by_exercise.values():
             trained = psmkit.train(psmkit.training_set(group))
             for demo in group:
@@ -55,10 +57,11 @@ def run(rate: float, exercise: str) -> dict:
                                        smoothing_window_s=demo.smoothing_window_s)
                 for t, q, signals in samples(demo):
                     w0, c0 = time.perf_counter_ns(), time.thread_time_ns()
-                    grader.update(t, q, signals)
+                    state = grader.update(t, q, signals)
                     c1, w1 = time.thread_time_ns(), time.perf_counter_ns()
                     wall.append(w1 - w0)
                     cpu.append(c1 - c0)
+                    settled.append(state.settled)
                 if demo.label != "erroneous":
                     continue
                 offline = grader.finish()
@@ -74,7 +77,8 @@ def run(rate: float, exercise: str) -> dict:
                     "before_end_s": None if first is None else float(demo.t[-1]) - first.t,
                     "fraction": None if first is None else (first.t - float(demo.t[0])) / demo.duration,
                 })
-    return {"wall": np.array(wall) / 1e3, "cpu": np.array(cpu) / 1e3, "errors": errors, "samples": len(wall)}
+    return {"wall": np.array(wall) / 1e3, "cpu": np.array(cpu) / 1e3, "errors": errors, "samples": len(wall),
+            "settled": np.array(settled, dtype=bool)}
 
 
 def _median(values):
@@ -89,12 +93,16 @@ def main() -> None:
     options = parser.parse_args()
     for rate in options.rates:
         result = run(rate, options.exercise)
-        wall, cpu = result["wall"], result["cpu"]
-        print(f"\n## {rate:g} Hz input, {result['samples']} samples")
+        wall, cpu, settled = result["wall"], result["cpu"], result["settled"]
+        print(f"\n## {rate:g} Hz input, {result['samples']} samples ({settled.sum()} settled)")
         print("| update [us] | median | p99 | max |")
         print("|---|---|---|---|")
         print(f"| wall | {np.median(wall):.0f} | {np.percentile(wall, 99):.0f} | {wall.max():.0f} |")
         print(f"| thread CPU | {np.median(cpu):.0f} | {np.percentile(cpu, 99):.0f} | {cpu.max():.0f} |")
+        for name, chosen in (("moving", ~settled), ("settled", settled)):
+            if chosen.any():
+                print(f"| thread CPU, {name} | {np.median(cpu[chosen]):.0f} | {np.percentile(cpu[chosen], 99):.0f} | "
+                      f"{cpu[chosen].max():.0f} |")
         print("\n| error | executions | stream flags | offline flags | same first group | median to first message [s] | median before the end [s] | median at [% of the recording] |")
         print("|---|---|---|---|---|---|---|---|")
         by_error = defaultdict(list)

@@ -134,6 +134,58 @@ def test_messages_fire_once_with_the_time_and_progress_of_their_sample(built_in)
         assert all(b.progress >= a.progress for a, b in zip(states, states[1:])), demo.name
 
 
+def test_plane_drift_is_the_offline_characteristic_on_every_committed_sample(built_in):
+    """The anchor (the first committed sample at 45 deg of elevation) is known causally: before it the
+    drift is 0, from it the plane's change, as PlaneDrift.series offline."""
+    checked = 0
+    for demo, _, grader, _ in built_in[::7]:
+        family = next((f for f in grader.evaluator.families if f.name == "plane_drift"), None)
+        key = next((j for j, (kind, _, _) in enumerate(grader._key_kind) if kind == "drift"), None)
+        if family is None or key is None:
+            continue
+        offline = family.series(grader.demonstration(), "plane_drift")
+        committed = grader._committed
+        streamed = [grader._values(c, grader._angles[c].tolist())[key] for c in range(committed)]
+        assert np.allclose(streamed, offline[:committed], rtol=0, atol=1e-9), demo.name
+        checked += 1
+    assert checked >= 20
+
+
+def test_smoothness_is_unknown_while_moving_and_the_offline_value_at_rest(built_in):
+    settled = 0
+    for demo, offline, _, states in built_in:
+        assert all("smoothness" not in state.breakdown for state in states if state.progress < 0.1), demo.name
+        if states[-1].settled:
+            settled += 1
+            assert states[-1].breakdown["smoothness"] == pytest.approx(offline.breakdown["smoothness"], rel=1e-9, abs=1e-12), demo.name
+    assert settled >= 0.9 * len(built_in)
+
+
+def test_a_family_without_a_causal_form_is_graded_at_the_end_with_its_offline_methods(monkeypatch):
+    """Not unsupported: unknown while moving (left out of the running total), then the family's own
+    offline grade of the recording so far; its message fires once settled, worded as offline."""
+    import psmkit_plugins.psm.streaming as streaming
+
+    monkeypatch.delitem(streaming.DISTRIBUTED_FAMILIES, "plane_drift")
+    monkeypatch.delitem(streaming.SCALAR_FAMILIES, "smoothness")
+    demos = psmkit.load_dataset("synthetic", exercise="lateral_raise", roles=["therapist", "erroneous"], errors=["jerky", "path_drift"])
+    trained = psmkit.train(demos)
+    for demo in [d for d in demos if d.label == "erroneous"]:
+        grader, states = replay(trained, demo)
+        offline = psmkit.evaluate(trained, [demo])[0]
+        assert grader.finish().penalty == offline.penalty
+        early = [state for state in states if state.progress < 0.1]
+        assert early and all("plane_drift" not in s.breakdown and "smoothness" not in s.breakdown for s in early)
+        assert all("plane_drift" not in s.instantaneous for s in states)
+        assert states[-1].settled
+        for group in ("plane_drift", "smoothness"):
+            assert states[-1].breakdown[group] == pytest.approx(offline.breakdown[group], rel=1e-9, abs=1e-12), (demo.name, group)
+        assert abs(states[-1].penalty / offline.penalty - 1.0) < 0.05, demo.name
+        if demo.metadata["error"] == "jerky":
+            [smoothness] = [m for m in grader.messages if m.group == "smoothness"]
+            assert smoothness.text in offline.feedback and smoothness.t < demo.t[-1]
+
+
 def test_update_uses_no_future_sample():
     demos = psmkit.load_dataset("synthetic", exercise="lateral_raise", errors=["trunk_lean"], roles=["therapist", "erroneous"])
     trained = psmkit.train(demos)

@@ -2,9 +2,11 @@
 
 :class:`PSMStreamingGrader` is what ``PSMPenalty.stream()`` (and so
 :func:`psmkit.stream`) returns for the default ``progress: anatomical``. Each
-``update`` costs the same whatever the length of the recording: the reference
-tables were tabulated at fit, each distributed basis keeps its running
-integral, and only the segment the progress is in is updated.
+``update`` of a moving arm costs the same whatever the length of the recording:
+the reference tables were tabulated at fit, each distributed basis keeps its
+running integral, and only the segment the progress is in is updated. Once the
+movement comes to rest, the smoothness (a spectrum of the recording so far) and
+any family without a causal form (graded on the buffer) grow with its length.
 
 Per sample, causally
 --------------------
@@ -31,32 +33,43 @@ Per sample, causally
    isotonic fit pools). For a rotation the sign is that of the larger excursion
    *so far*; when it flips (early, on small excursions) the integrals are
    rebuilt from the buffer.
-5. **Distributed families** (trunk lean, plane of elevation, elbow change and
-   flexion, elevation hold, axial change, rhythm): the characteristic of the newly
-   committed sample against the reference table at its progress; the integral of
-   the squared deviation over ``[previous progress, progress]`` (exact for a
-   deviation linear between samples) is added to the basis of that segment, split
-   at a cut point. The rhythm (the fraction of the duration spent before each
+5. **Distributed families** (trunk lean, plane of elevation, plane drift, elbow
+   change and flexion, elevation hold, axial change, rhythm): the characteristic
+   of the newly committed sample against the reference table at its progress; the
+   integral of the squared deviation over ``[previous progress, progress]`` (exact
+   for a deviation linear between samples) is added to the basis of that segment,
+   split at a cut point. The plane drift's anchor is known causally: the first
+   committed sample whose elevation reaches 45 deg (``PlaneDrift.ANCHOR_ELEVATION``);
+   before it the drift is 0, from it on the plane's change from the anchor, its
+   deviation weighted by ``plane_weight(elevation)`` as the plane of elevation's.
+   The rhythm (the fraction of the duration spent before each
    progress) needs the whole duration, unknown while moving: it is judged with
    the duration at which the reference would be where the movement is
    (``T = elapsed / r_ref(progress)``), keeping three running integrals per segment
    so that the past is rescaled in O(1).
 6. **Scalars.** The start angles once the first 3 samples are committed; the lean
    peak from the raw signals (no lag; its running maximum, a lower bound of the
-   final one); the tempo as a lower bound (counted once longer than the reference's).
+   final one); the tempo as a lower bound (counted once longer than the reference's);
+   the range of motion and the smoothness only at the end (below).
 
 The movement's end
 ------------------
-A shortfall of range can only be known once the movement stops. Past
+A shortfall of range, and the smoothness of the whole movement, can only be
+known once the movement stops. Past
 ``settle_progress`` (0.1) of the progress, a movement whose present speed (the
 main angle's, from the end-point fit) is under twice ``settle_fraction`` (0.1)
 of its running peak is **coming to rest**: the running penalty is then the grade
 it would get if it ended at this sample, as the offline grade ends it (the range
 of motion judged, its largest change including the uncommitted samples as the
-offline smoothing's end fit has them; every distributed characteristic resting at
-its last value up to the end of the reference's range; the rhythm and tempo
-with the elapsed time), so that it converges to the offline grade as the
-movement stops. Under ``settle_fraction`` itself it is **settled**
+offline smoothing's end fit has them; the smoothness judged: ``spectral_arc_length``
+of the main angle's speed, ``numpy.gradient`` over the time, of the committed
+samples and those uncommitted ones, the function and smoothing of
+``Smoothness.value``; every distributed characteristic resting at
+its last value up to the end of the reference's range; the rhythm with the
+elapsed time as the duration, the uncommitted samples at their end-fit progress;
+the tempo with the elapsed time), so that it converges to the offline grade as the
+movement stops. Before that the smoothness is unknown: NaN, left out of the
+running total (its group is absent from the breakdown). Under ``settle_fraction`` itself it is **settled**
 (:attr:`psmkit.streaming.StreamState.settled`; it moves again above twice that),
 and only then may a group that depends on the end (the range) fire a message.
 For a minimum-jerk movement 10 % of the peak speed comes at 91 % of its time,
@@ -80,10 +93,21 @@ by half the smoothing window (50 ms) plus their own build-up (a message fires
 when the deviation so far is large enough); the lean peak has none; the range
 waits for the movement to slow to ``settle_fraction`` of its peak speed.
 
-Supported: ``progress: anatomical`` with the anatomical families of
-:mod:`psmkit_plugins.anatomy`. The PSM's phase (``progress: phase``) needs the
-PSM's expert-curve fit of the whole recording and is refused, as is a family
-without a causal form here.
+Families without a causal form
+------------------------------
+The families above (:data:`DISTRIBUTED_FAMILIES`, :data:`SCALAR_FAMILIES`) have
+an explicit causal form. Any other family fitted into the evaluator (a new
+built-in or a third-party objective) does not make the stream unsupported: its
+bases are unknown while the movement is under way (NaN, left out of the running
+total and the instantaneous penalties) and are graded only when the movement
+comes to rest, by the family's own offline methods (``values`` / ``value`` and
+``deviation``, through the evaluator's basis integrals) on the recording so far,
+as ``score`` would grade it if it ended at this sample; its message fires once
+settled, worded as offline. At the last sample this is the offline value exactly;
+the price is a grade of the whole buffer (O(length)) at each sample at rest.
+
+Supported: ``progress: anatomical``. The PSM's phase (``progress: phase``) needs
+the PSM's expert-curve fit of the whole recording and is refused.
 """
 
 from __future__ import annotations
@@ -107,13 +131,17 @@ from psmkit.streaming import (
     StreamState,
     savgol_rows,
 )
+from psmkit_plugins.anatomy import spectral_arc_length
 
 __all__ = ["PSMStreamingGrader", "pose_angles", "DISTRIBUTED_FAMILIES", "SCALAR_FAMILIES"]
 
-#: Distributed families with a causal per-sample form, and what they read.
+#: Distributed families with a causal per-sample form, and what they read (any other family is
+#: graded at the end from the recording so far, with its own offline methods).
 DISTRIBUTED_FAMILIES: dict[str, str] = {
     "trunk_lean": "the signal's change from the start",
     "plane_of_elevation": "the plane of elevation, weighted by plane_weight(elevation)",
+    "plane_drift": "the plane's change from the first committed sample at 45 deg elevation (0 before it), "
+                   "weighted by plane_weight(elevation)",
     "elbow_change": "the elbow angle's change from the start",
     "elevation_hold": "the elevation",
     "axial_change": "the axial rotation's change from the start",
@@ -126,6 +154,7 @@ SCALAR_FAMILIES: dict[str, str] = {
     "lean_peak": "always (the running maximum, a lower bound)",
     "tempo": "a lower bound while moving, both ways once settled",
     "start_angles": "after the first START_SAMPLES samples",
+    "smoothness": "once the movement has settled (SPARC of the committed samples), unknown before",
 }
 
 _ELEVATION, _PLANE, _AXIAL, _ELBOW = range(4)
@@ -134,6 +163,10 @@ _ANGLE_OF = {"elevation_hold": (_ELEVATION, False), "plane_of_elevation": (_PLAN
 _SIN_FULL = math.sin(math.pi / 4)  # psmkit.anatomy.plane_weight's full_at
 _TWO_PI = 2.0 * math.pi
 _LEAN = ("trunk_lean_sagittal", "trunk_lean_frontal")
+#: The families whose deviation is weighted by plane_weight(elevation).
+_PLANE_WEIGHTED = ("plane_of_elevation", "plane_drift")
+#: PlaneDrift.ANCHOR_ELEVATION, for a family instance without the attribute.
+_DRIFT_ANCHOR = math.radians(45.0)
 #: Smallest reference rhythm at which the duration is estimated (earlier the rhythm counts 0).
 _RHYTHM_FLOOR = 0.1
 
@@ -258,24 +291,32 @@ class PSMStreamingGrader(StreamingGrader):
         # distributed characteristics (keys)
         self._key_kind: list[tuple[str, Any, bool]] = []  # (kind, what, change)
         self._tables: list[_Table] = []
+        #: families without a causal form: graded at the end, from the recording so far (_late_z)
+        self._late_sources: set[int] = set()
+        self._anchor_elevation = _DRIFT_ANCHOR
         for key, (source, characteristic, _dim) in enumerate(evaluator.keys):
-            family = families[source] if source >= 0 else None
-            if family is None or family.name not in DISTRIBUTED_FAMILIES:
-                what = "the model's characteristic " + characteristic if family is None else f"family {family.name!r}"
+            if source < 0:
                 raise UnsupportedError(
-                    f"psm_penalty stream: {what} has no causal per-sample form (streamable families: "
-                    f"{sorted(DISTRIBUTED_FAMILIES)} and {sorted(SCALAR_FAMILIES)})"
+                    f"psm_penalty stream: the model's characteristic {characteristic!r} has no causal "
+                    "per-sample form (it is read along the PSM's phase)"
                 )
-            if family.name == "trunk_lean":
+            family = families[source]
+            if family.name not in DISTRIBUTED_FAMILIES:
+                self._late_sources.add(source)
+                self._key_kind.append(("late", None, False))
+            elif family.name == "trunk_lean":
                 self._key_kind.append(("signal", characteristic, True))
             elif family.name == "rhythm":
                 self._key_kind.append(("rhythm", None, False))
+            elif family.name == "plane_drift":
+                self._anchor_elevation = float(getattr(family, "ANCHOR_ELEVATION", _DRIFT_ANCHOR))
+                self._key_kind.append(("drift", None, False))
             else:
                 angle, change = _ANGLE_OF[family.name]
                 self._key_kind.append(("angle", angle, change))
             self._tables.append(_Table(evaluator.grid, evaluator.tables[key]))
         self._key_source = [source for source, _, _ in evaluator.keys]
-        self._weighted = [families[s].name == "plane_of_elevation" for s in self._key_source]
+        self._weighted = [families[s].name in _PLANE_WEIGHTED for s in self._key_source]
         self._any_weighted = any(self._weighted)
         self._rhythm_key = next((j for j, (kind, _, _) in enumerate(self._key_kind) if kind == "rhythm"), None)
         # bases
@@ -293,26 +334,34 @@ class PSMStreamingGrader(StreamingGrader):
                 continue
             family = families[entry.source]
             if family.name not in SCALAR_FAMILIES:
-                raise UnsupportedError(
-                    f"psm_penalty stream: family {family.name!r} has no causal form (streamable scalar families: "
-                    f"{sorted(SCALAR_FAMILIES)})"
-                )
+                self._late_sources.add(entry.source)
+                continue
             desired = float(evaluator.scalar_means[scalar_entries.index(entry)])
             self._scalars.append((i, family.name, family, desired))
         self._scalar_basis = {i: evaluator._entry_basis(entries[i]) for i, *_ in self._scalars}
+        self._late_entries = [i for i, e in enumerate(entries) if e.source in self._late_sources]
+        #: entries unknown while moving (NaN, left out of the running total): the late families, the smoothness
+        self._unknown_moving = set(self._late_entries) | {i for i, kind, _, _ in self._scalars if kind == "smoothness"}
         self._distributed_count = [sum(1 for i in m if entries[i].key >= 0) for m in self._members]
+        self._causal_count = [sum(1 for i in m if entries[i].key >= 0 and entries[i].source not in self._late_sources)
+                              for m in self._members]
         self._group_keys = [sorted({entries[i].key for i in m if entries[i].key >= 0}) for m in self._members]
         self._smoother = CausalSmoother(self.smoothing_window_s, order=2)
         self._capacity = 0
         self._skip: set[int] = set()
         self._key_skip = [False] * len(self._key_kind)
+        self._key_off = [kind == "late" for kind, _, _ in self._key_kind]  # skipped, or graded only at the end
         self._direction = False
         self._committed = 0  # samples whose offline smoothing is final
         self._window = 0  # the offline smoothing window [samples], known from the second sample
         self._start: list[float] | None = None
         self._signal_start: dict[str, float] | None = None
         self._sign = 1.0
+        self._anchor: int | None = None  # plane_drift: the first committed sample at its anchor elevation
         self._excursion = [0.0, 0.0]
+        self._sparc: tuple[int, float] | None = None  # (sample, smoothness) last computed
+        self._tail_at: tuple[int, list[float]] | None = None  # (sample, main angle of the uncommitted samples)
+        self._recording: tuple[int, Any, tuple[float, float]] | None = None  # (k, demonstration, domain)
         self._lean_max = 0.0
         self._peak_speed = 0.0
         self._settled = False
@@ -332,7 +381,8 @@ class PSMStreamingGrader(StreamingGrader):
         self._prev_tau = 0.0
         self._prev_r = 0.0
         self._dirty: set[int] = set(range(S))
-        self._z = [math.nan if e.source in self._skip else 0.0 for e in self._entries]
+        self._z = [math.nan if e.source in self._skip or i in self._unknown_moving else 0.0
+                   for i, e in enumerate(self._entries)]
 
     def _ensure(self, n: int) -> None:
         if n <= self._capacity:
@@ -365,6 +415,7 @@ class PSMStreamingGrader(StreamingGrader):
                     stacklevel=4,
                 )
         self._key_skip = [s in self._skip for s in self._key_source]
+        self._key_off = [s in self._skip or s in self._late_sources for s in self._key_source]
         self._direction = all(s in (self._signals or {}) for s in _LEAN)
         self._reset()
 
@@ -427,7 +478,7 @@ class PSMStreamingGrader(StreamingGrader):
         else:
             messages = self._fire(k, t, breakdown, z)
         c = self._committed - 1
-        shown = {g: float(self._density[c, i]) for i, g in enumerate(self._group_names) if self._distributed_count[i]}
+        shown = {g: float(self._density[c, i]) for i, g in enumerate(self._group_names) if self._causal_count[i]}
         return StreamState(t, k, self._x_now, penalty, breakdown, shown, messages, self._settled)
 
     def _main_of(self, pose: list[float], k: int) -> float:
@@ -445,6 +496,8 @@ class PSMStreamingGrader(StreamingGrader):
             axial = _unwrapped(axial, float(self._angles[c - 1, _AXIAL]))
         self._angles[c] = (elevation, plane, axial, elbow)
         self._committed = c + 1
+        if self._anchor is None and elevation >= self._anchor_elevation:
+            self._anchor = c
         if c < START_SAMPLES - 1:
             return
         if c == START_SAMPLES - 1:
@@ -464,10 +517,13 @@ class PSMStreamingGrader(StreamingGrader):
     def _values(self, c: int, angles: list[float]) -> list[float]:
         values = []
         for j, (kind, what, change) in enumerate(self._key_kind):
-            if self._key_skip[j] or kind == "rhythm":
+            if self._key_off[j] or kind == "rhythm":
                 values.append(0.0)  # (the rhythm is handled on its own)
             elif kind == "angle":
                 values.append(angles[what] - (self._start[what] if change else 0.0))
+            elif kind == "drift":
+                anchor = self._anchor
+                values.append(0.0 if anchor is None or c < anchor else angles[_PLANE] - float(self._angles[anchor, _PLANE]))
             else:
                 values.append(float(self._signals[what][c]) - self._signal_start[what])
         return values
@@ -493,7 +549,7 @@ class PSMStreamingGrader(StreamingGrader):
         dirty = self._dirty
         dirty.add(segment)
         for j, table in enumerate(self._tables):
-            if j == self._rhythm_key or self._key_skip[j]:
+            if j == self._rhythm_key or self._key_off[j]:
                 current.append((0.0, 0.0, 0.0))
                 continue
             desired = table.at(x1)
@@ -536,23 +592,7 @@ class PSMStreamingGrader(StreamingGrader):
             return None
         r1 = self._tables[j].at(x1)
         if self._prev is not None and x1 > x0:
-            t0, r0 = self._prev_tau, self._prev_r
-            s0, s1 = self._segment(x0), self._segment(x1)
-            a, ta, ra = x0, t0, r0
-            for s in range(s0, s1 + 1):
-                if s < s1:
-                    b = self._cuts[s + 1]
-                    f = (b - x0) / (x1 - x0)
-                    tb, rb = t0 + (tau - t0) * f, r0 + (r1 - r0) * f
-                else:
-                    b, tb, rb = x1, tau, r1
-                h = b - a
-                acc = self._rhythm_acc[s]
-                acc[0] += h * (ta * ta + ta * tb + tb * tb) / 3.0
-                acc[1] += h * (2.0 * ta * ra + ta * rb + tb * ra + 2.0 * tb * rb) / 6.0
-                acc[2] += h * (ra * ra + ra * rb + rb * rb) / 3.0
-                dirty.add(s)
-                a, ta, ra = b, tb, rb
+            self._rhythm_piece(self._rhythm_acc, x0, x1, self._prev_tau, tau, self._prev_r, r1, dirty)
         self._prev_tau, self._prev_r = tau, r1
         duration = self._duration(x1, tau)
         if not duration:
@@ -562,6 +602,27 @@ class PSMStreamingGrader(StreamingGrader):
         if abs(own - r1) > worst[0]:
             self._worst[j][self._segment(x1)] = (abs(own - r1), own, r1)
         return own - r1
+
+    def _rhythm_piece(self, accs: list[list[float]], x0: float, x1: float, t0: float, t1: float, r0: float, r1: float,
+                      dirty: set[int]) -> None:
+        """Add the integrals of ``tau^2``, ``tau r`` and ``r^2`` over ``[x0, x1]`` (tau, r linear from
+        (t0, r0) to (t1, r1)) to ``accs``, per segment."""
+        s0, s1 = self._segment(x0), self._segment(x1)
+        a, ta, ra = x0, t0, r0
+        for s in range(s0, s1 + 1):
+            if s < s1:
+                b = self._cuts[s + 1]
+                f = (b - x0) / (x1 - x0)
+                tb, rb = t0 + (t1 - t0) * f, r0 + (r1 - r0) * f
+            else:
+                b, tb, rb = x1, t1, r1
+            h = b - a
+            acc = accs[s]
+            acc[0] += h * (ta * ta + ta * tb + tb * tb) / 3.0
+            acc[1] += h * (2.0 * ta * ra + ta * rb + tb * ra + 2.0 * tb * rb) / 6.0
+            acc[2] += h * (ra * ra + ra * rb + rb * rb) / 3.0
+            dirty.add(s)
+            a, ta, ra = b, tb, rb
 
     def _duration(self, x: float, tau_committed: float) -> float | None:
         """The duration the rhythm is judged with while moving: the duration at which the reference
@@ -575,7 +636,7 @@ class PSMStreamingGrader(StreamingGrader):
     def _bases(self, k: int, tau: float) -> None:
         """Every basis's ``z`` while moving: the integrals so far, the scalars known so far."""
         for j in range(len(self._tables)):
-            if self._key_skip[j] or j == self._rhythm_key:
+            if self._key_off[j] or j == self._rhythm_key:
                 continue
             for s in self._dirty:
                 index = self._base_index[(j, s)]
@@ -584,10 +645,10 @@ class PSMStreamingGrader(StreamingGrader):
         j = self._rhythm_key
         if j is not None and not self._key_skip[j]:
             c = self._committed - 1
-            self._rhythm_z(self._z, self._duration(self._x, float(self._t[c] - self._t[0])), False)
+            self._rhythm_z(self._z, self._duration(self._x, float(self._t[c] - self._t[0])), None)
         for index, kind, family, desired in self._scalars:
-            if math.isnan(self._z[index]):
-                continue
+            if index in self._unknown_moving or math.isnan(self._z[index]):
+                continue  # unknown until the end, or left out (missing signals)
             own = self._scalar_value(k, kind, self._entries[index], tau, False)
             if own is None:
                 self._z[index] = 0.0
@@ -597,30 +658,45 @@ class PSMStreamingGrader(StreamingGrader):
                 deviation = 0.0  # shorter so far is not yet shorter
             self._z[index] = self._scale[index] * deviation * deviation
 
-    def _rhythm_z(self, z: list[float], duration: float | None, ended: bool) -> None:
+    def _rhythm_z(self, z: list[float], duration: float | None, ended: int | None) -> None:
+        """The rhythm's ``z`` judged with ``duration``; ``ended``: the sample the recording would end at
+        (the uncommitted samples then go in at their end-fit progress, the rest held at its last value)."""
         j = self._rhythm_key
-        segment = self._segment(self._x)
+        accs, x = self._rhythm_acc, self._x
+        if ended is not None and duration and self._prev is not None:
+            accs = [list(acc) for acc in accs]
+            start, c, t0 = self._start[self._main_angle], self._committed, float(self._t[0])
+            tau0, r0 = self._prev_tau, self._prev_r
+            for i, main in enumerate(self._tail(ended)):
+                x1 = max(x, self._sign * (main - start) / self._reference_range)
+                tau1 = float(self._t[c + i]) - t0
+                r1 = self._tables[j].at(x1)
+                if x1 > x:
+                    self._rhythm_piece(accs, x, x1, tau0, tau1, r0, r1, set())
+                x, tau0, r0 = x1, tau1, r1
+        segment = self._segment(x)
         for s in range(self._n_segments):
             index = self._base_index[(j, s)]
             if not duration:
                 z[index] = 0.0
                 continue
-            A, B, C = self._rhythm_acc[s]
+            A, B, C = accs[s]
             integral = max(A / (duration * duration) - 2.0 * B / duration + C, 0.0)
-            if ended and s >= segment:
-                integral += self._extension(j, s, self._x, 1.0, 1.0)
+            if ended is not None and s >= segment:
+                integral += self._extension(j, s, x, 1.0, 1.0)
             z[index] = self._scale[index] * integral / self._widths[s]
 
     def _ended(self, k: int, tau: float) -> list[float]:
-        """``z`` if the movement ended at this sample, as the offline grade ends it: the range judged,
-        every characteristic resting at its last value to the end of the reference's range, the
-        rhythm and tempo with the elapsed time."""
+        """``z`` if the movement ended at this sample, as the offline grade ends it: the range and the
+        smoothness judged, every characteristic resting at its last value to the end of the reference's
+        range, the rhythm and tempo with the elapsed time, the families without a causal form graded
+        offline on the recording so far."""
         z = list(self._z)
         x = self._x
         segment = self._segment(x)
         if self._prev is not None:
             for j in range(len(self._tables)):
-                if self._key_skip[j] or j == self._rhythm_key:
+                if self._key_off[j] or j == self._rhythm_key:
                     continue
                 held = self._prev[j][1]
                 for s in range(segment, self._n_segments):
@@ -628,14 +704,60 @@ class PSMStreamingGrader(StreamingGrader):
                     extra = self._extension(j, s, x, held, self._weight)
                     z[index] = self._scale[index] * (self._acc[j][s] + extra) / self._widths[s]
         if self._rhythm_key is not None and not self._key_skip[self._rhythm_key]:
-            self._rhythm_z(z, tau, True)
+            self._rhythm_z(z, tau, k)
         for index, kind, family, desired in self._scalars:
-            if math.isnan(z[index]) or kind not in ("anatomical_range", "tempo"):
+            if self._entries[index].source in self._skip or kind not in ("anatomical_range", "tempo", "smoothness"):
                 continue
             own = self._scalar_value(k, kind, self._entries[index], tau, True)
             deviation = family.deviation(self._scalar_basis[index], self.evaluator.space, None, None, own, desired)
             z[index] = self._scale[index] * deviation * deviation
+        self._late_z(k, z)
         return z
+
+    def _smoothness(self, k: int) -> float:
+        """The smoothness family's value if the recording ended at sample k, as ``Smoothness.value``
+        offline: ``spectral_arc_length`` of the main angle's speed (``numpy.gradient`` over the time)
+        of the committed samples and the uncommitted ones as the offline smoothing's end fit has them."""
+        if self._sparc is None or self._sparc[0] != k:
+            tail = self._tail(k)
+            c = self._committed
+            if c + len(tail) < 4:
+                value = 0.0
+            else:
+                t = self._t[: c + len(tail)]
+                angle = np.concatenate([self._angles[:c, self._main_angle], tail])
+                value = spectral_arc_length(np.abs(np.gradient(angle, t)), 1.0 / float(np.median(np.diff(t))))
+            self._sparc = (k, value)
+        return self._sparc[1]
+
+    def _recorded(self, k: int) -> tuple[Any, tuple[float, float]] | None:
+        """The recording so far as a demonstration and its grading domain, as ``score`` would see it
+        if the recording ended at sample k (once per sample); None while it is too short."""
+        if self.n_samples < MIN_SAMPLES:
+            return None
+        if self._recording is None or self._recording[0] != k:
+            evaluator = self.evaluator
+            demo = self.demonstration()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                evaluator._check_moves(demo)
+            self._recording = (k, demo, evaluator._domain(evaluator._own_range(demo)))
+        return self._recording[1], self._recording[2]
+
+    def _late_z(self, k: int, z: list[float]) -> None:
+        """The bases of the families without a causal form: their own offline methods (values, value,
+        deviation, through the evaluator's basis integrals) on the recording so far."""
+        if not self._late_entries:
+            return
+        recorded = self._recorded(k)
+        if recorded is None:
+            return
+        demo, domain = recorded
+        others = set(range(len(self.evaluator.families))) - self._late_sources
+        values = self.evaluator._basis_values(demo, domain, skip=others | self._skip)
+        for index in self._late_entries:
+            if self._entries[index].source not in self._skip:
+                z[index] = self._scale[index] * float(values[index])
 
     def _extension(self, j: int, s: int, x: float, own: float, weight: float) -> float:
         """``integral of dev^2`` over segment s beyond progress x, the characteristic held at ``own``."""
@@ -649,23 +771,30 @@ class PSMStreamingGrader(StreamingGrader):
         w = weight if self._weighted[j] else 1.0
         return w * w * (own * own * (high - low) - 2.0 * own * (b1 - a1) + (b2 - a2))
 
-    def _tail_change(self, k: int) -> float:
-        """The largest main-angle change among the samples the offline smoothing has not committed:
-        the end of the window's fit, as the offline smoothing has them if the recording ends here."""
+    def _tail(self, k: int) -> list[float]:
+        """The main angle of the samples the offline smoothing has not committed (after the last
+        committed one): the end of the window's fit, as the offline smoothing has them if the
+        recording ends at sample k (computed once per sample)."""
+        if self._tail_at is not None and self._tail_at[0] == k:
+            return self._tail_at[1]
         n = self._window
-        if not n or k + 1 < n:
-            return self._max_change
-        _, _, end = savgol_rows(n, 3)
-        largest = self._max_change
+        tail: list[float] = []
+        if n and k + 1 >= n:
+            _, _, end = savgol_rows(n, 3)
+            previous = float(self._angles[self._committed - 1, self._main_angle])
+            for pose in (end @ self._q[k + 1 - n : k + 1]).tolist():
+                if self._main_angle == _ELEVATION:
+                    main = math.acos(min(1.0, max(-1.0, math.cos(pose[0]) * math.cos(pose[1]))))
+                else:
+                    main = previous = _unwrapped(pose_angles(*pose)[_AXIAL], previous)
+                tail.append(main)
+        self._tail_at = (k, tail)
+        return tail
+
+    def _tail_change(self, k: int) -> float:
+        """The largest main-angle change, the uncommitted samples included (:meth:`_tail`)."""
         start = self._start[self._main_angle]
-        previous = float(self._angles[self._committed - 1, self._main_angle])
-        for pose in (end @ self._q[k + 1 - n : k + 1]).tolist():
-            if self._main_angle == _ELEVATION:
-                main = math.acos(min(1.0, max(-1.0, math.cos(pose[0]) * math.cos(pose[1]))))
-            else:
-                main = previous = _unwrapped(pose_angles(*pose)[_AXIAL], previous)
-            largest = max(largest, self._sign * (main - start))
-        return largest
+        return max([self._max_change, *(self._sign * (main - start) for main in self._tail(k))])
 
     def _lean(self, k: int) -> None:
         """The running maximum of the lean's size (raw signals, as offline)."""
@@ -686,6 +815,8 @@ class PSMStreamingGrader(StreamingGrader):
         """A scalar family's value so far (``ended``: if the movement ended here), or None while unknown."""
         if kind == "anatomical_range":
             return self._tail_change(k) if ended else None
+        if kind == "smoothness":
+            return self._smoothness(k) if ended else None
         if kind == "tempo":
             return math.log(max(tau, 1e-6))
         if kind == "start_angles":
@@ -713,7 +844,7 @@ class PSMStreamingGrader(StreamingGrader):
         for keys, count in zip(self._group_keys, self._distributed_count):
             total = 0.0
             for j in keys:
-                if self._key_skip[j]:
+                if self._key_off[j]:
                     continue
                 deviation = (rhythm or 0.0) if j == self._rhythm_key else current[j][0]
                 index = self._base_index[(j, segment)]
@@ -743,6 +874,9 @@ class PSMStreamingGrader(StreamingGrader):
         g = self._group_names.index(group)
         c = self._committed
         interval = None
+        late = self._causal_count[g] == 0 and any(self._entries[i].source in self._late_sources for i in self._members[g])
+        if late:  # a group of families without a causal form: the offline wording on the recording so far
+            return self._late_text(k, group, severity, z)
         if self._distributed_count[g]:
             interval = flagged_interval(self._x_history[:c], self._density[:c, g], 0.0, 1.0)
         members = [i for i in self._members[g] if not math.isnan(z[i])]
@@ -753,6 +887,8 @@ class PSMStreamingGrader(StreamingGrader):
             family = self.evaluator.families[entry.source]
             basis = self.evaluator._entry_basis(entry)
             demo = self.demonstration() if self.n_samples >= MIN_SAMPLES else None
+            if entry.source in self._late_sources:
+                return self._late_text(k, group, severity, z)
             if entry.key >= 0:
                 _, own, desired = self._worst[entry.key][entry.segment]
             else:
@@ -761,4 +897,21 @@ class PSMStreamingGrader(StreamingGrader):
                 desired = next(d for i, _, _, d in self._scalars if i == index)
             if own is not None:
                 text = family.feedback_text(basis, float(own), float(desired), demo)
+        return message(Finding(group, severity, interval, text=text))
+
+    def _late_text(self, k: int, group: str, severity: float, z: list[float]) -> str:
+        """A flagged group's message from the evaluator's offline wording on the recording so far
+        (the families without a causal form: their curve, their worst basis)."""
+        evaluator = self.evaluator
+        recorded = self._recorded(k)
+        if recorded is None:
+            return message(Finding(group, severity))
+        demo, domain = recorded
+        g = self._group_names.index(group)
+        sources = {self._entries[i].source for i in self._members[g]}
+        skip = (set(range(len(evaluator.families))) - sources) | self._skip
+        curve = evaluator._curves(demo, domain, skip).get(group)
+        low, high = evaluator.therapist_range
+        interval = flagged_interval(curve.phase, curve.values, low, high) if curve is not None else None
+        text = evaluator._family_text(demo, group, skip, np.asarray(z, dtype=float), domain)
         return message(Finding(group, severity, interval, text=text))
