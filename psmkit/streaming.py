@@ -94,7 +94,9 @@ class StreamState:
         The running total penalty: the groups the offline total sums, over the part of
         the movement seen so far (see the grader for what is counted before the end).
     breakdown : dict of str to float
-        The running penalty per group, comparable with :attr:`StreamingGrader.thresholds`.
+        The running penalty per group, comparable with :attr:`StreamingGrader.thresholds`;
+        a group that is not known yet (one judged only once the movement comes to rest,
+        such as ``psm_penalty``'s smoothness) is absent, and left out of ``penalty``.
     instantaneous : dict of str to float
         The instantaneous penalty per group at this progress (the value the offline
         :class:`~psmkit.PenaltyCurve` of the group has there); groups without a curve are absent.
