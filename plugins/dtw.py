@@ -41,10 +41,9 @@ def _path_contributions(
     a: np.ndarray, b: np.ndarray, path: Sequence[tuple[int, int]]
 ) -> np.ndarray:
     """Squared distances along ``path`` summed per sample of ``a``, shape (len(a),); they add up to DTW^2."""
-    contributions = np.zeros(len(a))
-    for i, k in path:
-        contributions[i] += float(np.sum((a[i] - b[k]) ** 2))
-    return contributions
+    pairs = np.asarray(path, dtype=int).reshape(-1, 2)
+    squared = np.sum((a[pairs[:, 0]] - b[pairs[:, 1]]) ** 2, axis=1)
+    return np.bincount(pairs[:, 0], weights=squared, minlength=len(a)).astype(float)
 
 
 class DTWEvaluator(psmkit.Evaluator):
@@ -67,7 +66,8 @@ class DTWEvaluator(psmkit.Evaluator):
         making distances independent of the sampling rate; None keeps the recorded samples.
 
     Scoring ``(penalty, breakdown, curves, feedback)``: ``penalty`` the reduced DTW distance;
-    ``breakdown`` per joint; ``curves["total"]`` the squared distance each sample
+    ``breakdown`` per joint (its own 1-D DTW distance to the nearest training demonstration,
+    or the mean over all of them with ``reduce="mean"``); ``curves["total"]`` the squared distance each sample
     contributes along the warping path to the nearest training demonstration (summing to
     that distance squared), over the demonstration's normalised time; ``curves[joint]``
     the same for each joint's own 1-D path.
@@ -159,12 +159,12 @@ class DTWEvaluator(psmkit.Evaluator):
             [dtw_ndim.distance(series, ref, use_c=True, **options) for ref in self.references_]
         )
         nearest = int(np.argmin(distances))
+        # per joint: against the nearest demonstration, the one the feedback names (with
+        # reduce: mean, against every one); a pass over all N per joint costs N times more
+        compared = [self.references_[nearest]] if self.reduce == "nearest" else self.references_
         joint_distances = np.array(
             [
-                [
-                    dtw.distance(series[:, j].copy(), ref[:, j].copy(), use_c=True, **options)
-                    for ref in self.references_
-                ]
+                [dtw.distance(series[:, j].copy(), ref[:, j].copy(), use_c=True, **options) for ref in compared]
                 for j in range(series.shape[1])
             ]
         )

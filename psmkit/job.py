@@ -45,9 +45,12 @@ ProgressCallback = Callable[[str, int, int], None]
 
 
 def _exercise_groups(
-    config: Mapping[str, Any], registry: Registry | None
+    config: Mapping[str, Any], registry: Registry | None, left_out: list[dict[str, str]] | None = None
 ) -> list[tuple[str, Callable[[], list[Demonstration]]]]:
     """``(exercise, load)`` for each exercise of the run.
+
+    Items a dataset without an exercise option drops are appended to ``left_out``
+    (the loads of one with it carry their own, in ``DemonstrationSet.dropped``).
 
     ``experiment.exercises`` (null: every exercise the dataset offers). A dataset with an
     :attr:`~psmkit.DatasetSource.exercise_option` is loaded once per exercise with it;
@@ -68,6 +71,9 @@ def _exercise_groups(
             for exercise in chosen
         ]
     demos = load_dataset_from_config(config, registry=registry)
+    if left_out is not None:  # the drops belong to no exercise: the file was not read far enough
+        left_out += [{"exercise": "(any)", "stage": "dataset", "item": d.name, "reason": d.reason}
+                     for d in getattr(demos, "dropped", [])]
     groups: dict[str, list[Demonstration]] = {}
     for demo in demos:
         groups.setdefault(str(demo.metadata.get("exercise", "all")), []).append(demo)
@@ -126,7 +132,8 @@ def run_experiment(
     reproduction_settings = experiment.get("reproduction")
     evaluation_settings = experiment.get("evaluation") or {}
     output_dir.mkdir(parents=True, exist_ok=True)
-    groups = _exercise_groups(config, registry)
+    left_out: list[dict[str, str]] = []  # every item a stage did not use, with the reason
+    groups = _exercise_groups(config, registry, left_out)
     per_exercise = 3 + (1 if reproduction_settings else 0)
     total = per_exercise * len(groups) + 1
     step = 0
@@ -146,7 +153,6 @@ def run_experiment(
     evaluations_by_exercise: dict[str, list[Evaluation]] = {}
     figures: dict[str, str] = {}
     figure_data: list[tuple[str, Any, Any, Any]] = []
-    left_out: list[dict[str, str]] = []  # every item a stage did not use, with the reason
     for exercise, load in groups:
         clock = time.perf_counter()
         demos = load()

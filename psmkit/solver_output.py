@@ -32,7 +32,9 @@ def solver_output_wanted() -> bool:
 @contextlib.contextmanager
 def _stdout_to_null() -> Iterator[None]:
     """Point file descriptor 1 at the null device: C libraries write there, not to sys.stdout."""
-    sys.stdout.flush()
+    if sys.stdout is not None:  # None under pythonw or a harness that closed it
+        with contextlib.suppress(OSError, ValueError):
+            sys.stdout.flush()
     try:
         saved = os.dup(1)
     except OSError:  # no stdout descriptor at all (some embedded interpreters): nothing to protect

@@ -202,3 +202,25 @@ def test_summarize_fits_80_columns_in_run_order(site, tmp_path, capsys):
     assert runs == [str(n) for n in range(12)]
     assert "dataset.seed=11" in out and "all with dataset=toy" in out  # the shared overrides once, above
     assert "mean" in out and "auroc" in out
+
+
+def test_the_main_job_lists_what_it_left_out(tmp_path):
+    from psmkit_plugins.dataset_files import FilesDataset
+
+    options = FilesDataset.example(tmp_path / "data")
+    (tmp_path / "data" / "correct" / "broken.csv").write_text("t,shoulder_abduction\n0,nan\n")
+    config = {
+        "model": {"name": "dmp"},
+        "evaluator": {"name": "dtw"},
+        "dataset": {"name": "files", **options},
+        "experiment": {"reproduction": None, "figures": False, "evaluation": {"baselines": []}},
+    }
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # the drop's warning; the report must hold it
+        metrics = psmkit.run_experiment(config, tmp_path / "run")
+    [entry] = metrics["left_out"]
+    assert entry["stage"] == "dataset" and entry["item"] == "correct/broken" and "broken.csv" in entry["reason"]
+    assert entry["exercise"] == "(any)"  # a file the loader could not read names no exercise
+    report = (tmp_path / "run" / "report.md").read_text()
+    assert "## Left out, and why (1)" in report and "`correct/broken`" in report
+    assert "correct/broken" in (tmp_path / "run" / "report.html").read_text()

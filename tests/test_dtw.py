@@ -31,9 +31,11 @@ def test_penalty_is_the_dtw_distance_to_the_nearest_or_mean(demos):
     mean = DTWEvaluator(reduce="mean").fit(demos).score(probe)
     assert nearest.penalty == pytest.approx(min(distances), rel=1e-12)
     assert mean.penalty == pytest.approx(np.mean(distances), rel=1e-12)
+    closest = demos[int(np.argmin(distances))]
     for j, name in enumerate(JOINTS):
         per_joint = [dtw.distance(probe.q[:, j].copy(), d.q[:, j].copy()) for d in demos]
-        assert nearest.breakdown[name] == pytest.approx(min(per_joint), rel=1e-12)
+        # nearest: each joint against the demonstration the feedback names, the nearest overall
+        assert nearest.breakdown[name] == pytest.approx(dtw.distance(probe.q[:, j].copy(), closest.q[:, j].copy()), rel=1e-12)
         assert mean.breakdown[name] == pytest.approx(np.mean(per_joint), rel=1e-12)
 
 
