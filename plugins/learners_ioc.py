@@ -80,6 +80,25 @@ def progress(description: str, total: int | None) -> Iterator[Any]:
         yield advance
 
 
+_BLAS: list[Any] = []
+
+
+@contextmanager
+def _one_blas_thread() -> Iterator[None]:
+    """BLAS on one thread while a learner runs.
+
+    Its matrices are small (a few hundred entries): threads only contend, and on a
+    loaded 2-core machine they made L-BFGS-B and the inner solves 3-6x slower. The
+    controller is made once (about 1 ms); entering the limit costs about 15 us.
+    """
+    if not _BLAS:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS.append(ThreadpoolController())
+    with _BLAS[0].limit(limits=1, user_api="blas"):
+        yield
+
+
 def _inner(problem: WeightLearningProblem, weights: np.ndarray) -> np.ndarray:
     """``J^m(p*_d(w), d)`` for every demonstration, shape (N, K)."""
     return np.array([problem.solve_inner(weights, d) for d in range(problem.n_demonstrations)])
@@ -116,6 +135,10 @@ class ReferenceLearner(WeightLearner):
         self.tolerance = float(tolerance)
 
     def learn(self, problem: WeightLearningProblem) -> LearnedWeights:
+        with _one_blas_thread():
+            return self._learn(problem)
+
+    def _learn(self, problem: WeightLearningProblem) -> LearnedWeights:
         expert = np.asarray(problem.expert_values, dtype=float).mean(axis=0)
         K = expert.size
         record: list[dict[str, Any]] = []
@@ -196,14 +219,14 @@ class CuttingPlaneLearner(WeightLearner):
         self.smoothing = float(smoothing)
 
     def learn(self, problem: WeightLearningProblem) -> LearnedWeights:
-        import cvxpy as cp
+        with _one_blas_thread():
+            return self._learn(problem)
 
+    def _learn(self, problem: WeightLearningProblem) -> LearnedWeights:
         expert = np.asarray(problem.expert_values, dtype=float)
         N, K = expert.shape
         scale = _scale(problem) if self.normalise else np.ones(K)
-        simplex = cp.Variable(K, nonneg=True)
-        bounds = cp.Variable(N)
-        cuts: list[list[np.ndarray]] = [[] for _ in range(N)]
+        lp = _CutLP(K, N)
         query = np.full(K, 1.0 / K)
         best_value, best = -np.inf, query
         lp_point: np.ndarray | None = None
@@ -219,21 +242,11 @@ class CuttingPlaneLearner(WeightLearner):
                 improved = value > best_value
                 if improved:
                     best_value, best = value, query
-                for d in range(N):
-                    cuts[d].append(slopes[d])
                 # Did the new cuts move the LP's bound at its last point? If not, the
                 # smoothed query mis-priced: query the LP point itself next.
                 cut_lp = lp_point is None or float(np.mean(slopes @ lp_point)) < upper - 1e-12
-                constraints = [cp.sum(simplex) == 1]
-                constraints += [bounds[d] <= np.array(cuts[d]) @ simplex for d in range(N)]
-                lp = cp.Problem(cp.Maximize(cp.sum(bounds) / N), constraints)
-                try:
-                    lp.solve(solver="HIGHS", output_flag=False)
-                except cp.error.SolverError as error:
-                    raise SolverError(f"cutting_plane: HiGHS failed on the cut LP at iteration {iteration}: {error}") from error
-                if lp.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-                    raise SolverError(f"cutting_plane: the cut LP returned status {lp.status!r} at iteration {iteration}")
-                upper = float(lp.value)
+                lp.add_cuts(slopes)
+                upper, point = lp.solve(iteration)
                 gap = max(upper - best_value, 0.0)
                 entry = {
                     "iteration": iteration, "objective": value, "lower": best_value, "upper": upper, "gap": gap,
@@ -247,13 +260,60 @@ class CuttingPlaneLearner(WeightLearner):
                 if gap <= self.tolerance:
                     converged = True
                     break
-                lp_point = np.maximum(np.asarray(simplex.value, dtype=float), 0.0)
+                lp_point = np.maximum(point, 0.0)
                 lp_point = lp_point / lp_point.sum()
                 alpha = self.smoothing if cut_lp else 0.0
                 query = alpha * best + (1.0 - alpha) * lp_point
         weights = scale * best
         weights = weights * (K / weights.sum())
         return LearnedWeights(weights, tuple(problem.basis_names), self.name, record, converged)
+
+
+class _CutLP:
+    """The cutting-plane LP, built once and re-solved warm by HiGHS as cuts arrive.
+
+    Variables: the simplex weights ``w`` (K, nonnegative) and one bound ``t_d`` per
+    demonstration (N, free); maximise ``(1/N) sum_d t_d`` subject to ``sum w = 1``
+    and every cut ``t_d <= s^T w``. Each iteration only appends N rows, and HiGHS
+    re-solves from its previous optimal basis (dual simplex), where rebuilding the
+    LP through CVXPY cost most of the learner's time.
+    """
+
+    def __init__(self, n_bases: int, n_demonstrations: int) -> None:
+        import highspy
+
+        self.K, self.N = n_bases, n_demonstrations
+        self.highs = highspy.Highs()
+        self.highs.setOptionValue("output_flag", False)
+        self.infinity = highspy.kHighsInf
+        self.optimal = highspy.HighsModelStatus.kOptimal
+        K, N = self.K, self.N
+        self.highs.addVars(K + N, np.concatenate([np.zeros(K), np.full(N, -self.infinity)]), np.full(K + N, self.infinity))
+        self.highs.changeColsCost(N, np.arange(K, K + N, dtype=np.int32), np.full(N, -1.0 / N))
+        self.highs.addRow(1.0, 1.0, K, np.arange(K, dtype=np.int32), np.ones(K))
+        self._pattern = np.concatenate([np.arange(K + 1) for _ in range(N)]).astype(np.int32)
+        for d in range(N):
+            self._pattern[d * (K + 1) + K] = K + d
+
+    def add_cuts(self, slopes: np.ndarray) -> None:
+        """One cut ``t_d - slopes[d] @ w <= 0`` per demonstration, slopes shape (N, K)."""
+        values = np.concatenate([-slopes, np.ones((self.N, 1))], axis=1).ravel()
+        starts = np.arange(self.N, dtype=np.int32) * (self.K + 1)
+        self.highs.addRows(
+            self.N, np.full(self.N, -self.infinity), np.zeros(self.N), values.size, starts, self._pattern, values
+        )
+
+    def solve(self, iteration: int) -> tuple[float, np.ndarray]:
+        """The LP's bound (its optimal value) and its simplex point, shape (K,)."""
+        status = self.highs.run()
+        model_status = self.highs.getModelStatus()
+        if model_status != self.optimal:
+            raise SolverError(
+                f"cutting_plane: the cut LP returned status {self.highs.modelStatusToString(model_status)!r} "
+                f"at iteration {iteration} (HiGHS run status {status})"
+            )
+        value = -float(self.highs.getInfo().objective_function_value)
+        return value, np.asarray(self.highs.getSolution().col_value, dtype=float)[: self.K]
 
 
 class TrajectoryMatchingLearner(WeightLearner):
@@ -291,6 +351,10 @@ class TrajectoryMatchingLearner(WeightLearner):
 
     def learn(self, problem: WeightLearningProblem) -> LearnedWeights:
         check_learner_support(self, problem)
+        with _one_blas_thread():
+            return self._learn(problem)
+
+    def _learn(self, problem: WeightLearningProblem) -> LearnedWeights:
         N = problem.n_demonstrations
         K = len(problem.basis_names)
         scale = _scale(problem)

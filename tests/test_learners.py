@@ -60,10 +60,14 @@ def test_reference_learner_is_pinned_degenerate_and_its_ratio_undefined_at_the_l
     f = _objective(problem, learned.weights)
     start = _objective(problem, np.ones(len(problem.basis_names)))
     assert start == pytest.approx(-48.2, abs=0.1)
-    assert abs(f) < 1e-3 and abs(f) < 2e-5 * abs(start)  # 1.1e-5 since the phase is the isotonic fit
+    # f = 0 up to a few 1e-5 of f(1). Where L-BFGS-B stops moves with 1e-16 changes of the
+    # expert values: scaling them by 1 +- 1e-16 or 1e-15 gave f from +3e-5 to -8.5e-4 and
+    # weight sums 5.2-8.5 with the earlier full-KKT inner solves, -8e-5 to -1.1e-3 and 5.9-8.4 with
+    # the null-space ones (both exact to 1e-13): the bounds cover that spread.
+    assert abs(f) < 2.5e-3 and abs(f) < 5e-5 * abs(start)
     assert learned.record[-1]["objective"] == pytest.approx(f, abs=1e-9)
     # where on the (nearly) boundary moves with 1e-16 changes in the expert values: degenerate
-    assert 0.95 <= learned.weights.max() <= 1.0 and 3.0 <= learned.weights.sum() <= 8.0
+    assert 0.95 <= learned.weights.max() <= 1.0 and 3.0 <= learned.weights.sum() <= 10.0
     # many weights exactly 0; which and how many is not unique at a degenerate optimum
     # (25 and 33 measured, moving with 1e-10 changes in the expert curves)
     assert 15 <= int(np.sum(learned.weights <= 1e-12)) <= 45

@@ -31,18 +31,21 @@ P : parameters; K : bases; m : stacked rows of all ``L_k``.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg.lapack import dgesv as _gesv
+from scipy.linalg.lapack import dposv as _posv
 from scipy.sparse.csgraph import connected_components
 
 from psmkit.convex import REGULARISATION, QPSolution
 from psmkit.errors import ConfigError, InfeasibleError, SolverError
 from psmkit.interfaces import LinearConstraints
 
-__all__ = ["FastQP", "QPBlock"]
+__all__ = ["FastQP", "QPBlock", "one_blas_thread"]
 
 #: Largest number of parameters for which the stacked map M is kept dense.
 DENSE_LIMIT = 500
@@ -58,6 +61,9 @@ class QPBlock:
 
     columns : (P_b,) parameter indices. rows : (m_b,) stacked basis rows touching them.
     A_eq, b_eq : equalities on the block. C, lower, upper : inequalities (may be empty).
+    bases : (K_b,) the bases with rows in the block; gram (K_b, P_b, P_b) and linear
+    (K_b, P_b) their ``M_k^T M_k`` and ``M_k^T r_k`` on the block, so that a block's
+    ``H(w)`` and ``g(w)`` are one weighted sum each (no pass over the rows per solve).
     """
 
     columns: np.ndarray
@@ -69,6 +75,9 @@ class QPBlock:
     lower: np.ndarray
     upper: np.ndarray
     labels: list[str]
+    bases: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    gram: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    linear: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     #: Tolerance of the inequality check, per row.
     slack: np.ndarray = field(default_factory=lambda: np.zeros(0))
     #: The last optimal active set (rows of C) and their bounds (+1 upper, -1 lower).
@@ -84,6 +93,77 @@ class QPBlock:
     def has_inequalities(self) -> bool:
         """Whether the block needs an iterative QP solver (else one KKT solve)."""
         return self.C.shape[0] > 0
+
+
+@dataclass
+class _NullSpaceGroup:
+    """Equality-only blocks of one size, solved together in their equalities' null spaces.
+
+    The equalities ``A_eq x = b_eq`` of a block do not change with the weights, so
+    they are factorised once: ``x = x0 + Z y`` with ``x0`` the least-norm solution
+    and ``Z`` (P_b, R) an orthonormal null-space basis (``Z^T x0 = 0``). The block's
+    objective is then ``y^T (sum_k w_k A_k + rho I) y + 2 y^T sum_k w_k b_k + const``
+    with ``A_k = Z^T M_k^T M_k Z`` and ``b_k = Z^T M_k^T (M_k x0 - r_k)`` kept per
+    basis: a re-solve is one weighted sum and one R x R solve per block, all blocks of
+    the group in one batched call.
+
+    blocks : (B,) indices into :attr:`FastQP.blocks`; columns, offset : (B, P_b);
+    null : (B, P_b, R); bases : (B, K_g), padded with the index of a zero weight;
+    gram : (B, K_g, R * R); linear : (B, K_g, R).
+    """
+
+    blocks: np.ndarray
+    columns: np.ndarray
+    offset: np.ndarray
+    null: np.ndarray
+    bases: np.ndarray
+    gram: np.ndarray
+    linear: np.ndarray
+    regularisation: np.ndarray
+
+    @property
+    def rank(self) -> int:
+        """R, the free directions of each block."""
+        return int(self.null.shape[2])
+
+    def reduced_system(self, padded: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``sum_k w_k A_k + rho I`` (B, R, R) and ``sum_k w_k b_k`` (B, R) for weights
+        ``padded`` (K + 1,: the last one 0)."""
+        weights = padded[self.bases][:, None, :]
+        B, R = self.bases.shape[0], self.rank
+        hessian = (weights @ self.gram).reshape(B, R, R) + self.regularisation
+        return hessian, (weights @ self.linear)[:, 0, :]
+
+
+_CONTROLLER: list = []
+
+
+@contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """BLAS on one thread inside the block.
+
+    The matrices here are small (tens to hundreds of rows): a threaded BLAS only
+    contends, and on a loaded 2-core machine it made building one demonstration's
+    FastQP 15x slower (24 ms against 1.5 ms). The controller is made once (about
+    1 ms); entering the limit then costs about 15 us.
+    """
+    if not _CONTROLLER:
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER.append(ThreadpoolController())
+    with _CONTROLLER[0].limit(limits=1, user_api="blas"):
+        yield
+
+
+def _component_labels(linked: np.ndarray) -> np.ndarray:
+    """Connected components of a small symmetric boolean adjacency (P, P): the smallest
+    index each variable reaches, by repeated squaring of the reachability matrix."""
+    reach = (linked | np.eye(linked.shape[0], dtype=bool)).astype(float)
+    while True:
+        wider = ((reach @ reach) > 0).astype(float)
+        if np.array_equal(wider, reach):
+            return np.argmax(reach, axis=1)
+        reach = wider
 
 
 class FastQP:
@@ -147,13 +227,17 @@ class FastQP:
         squares = self.M.multiply(self.M) if sp.issparse(self.M) else self.M**2
         column_norms = np.asarray(squares.sum(axis=0)).ravel()
         self.rho = REGULARISATION * max(float(column_norms.mean()) if column_norms.size else 0.0, 1e-12)
-        A = np.vstack([c.A for c in self.constraint_sets if c.A.shape[0]]) if any(
-            c.A.shape[0] for c in self.constraint_sets
-        ) else np.zeros((0, self.n_params))
+        with_rows = [c for c in self.constraint_sets if c.A.shape[0]]
+        A = (
+            np.vstack([c.A.toarray() if sp.issparse(c.A) else c.A for c in with_rows])
+            if with_rows else np.zeros((0, self.n_params))
+        )
         lower = np.concatenate([c.lower for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
         upper = np.concatenate([c.upper for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
         labels = [label for c in self.constraint_sets for label in c.labels]
-        self.blocks = self._split(A, lower, upper, labels, decouple)
+        with one_blas_thread():
+            self.blocks = self._split(A, lower, upper, labels, decouple)
+            self._groups, self._inequality_blocks, self._infeasible = self._null_space_groups()
         self._solvers: list[object | None] = [None] * len(self.blocks)
         self.solves = 0
         self.last_solve_time = 0.0
@@ -169,47 +253,126 @@ class FastQP:
     # -- structure ----------------------------------------------------------------
     def _split(self, A, lower, upper, labels, decouple: bool) -> list[QPBlock]:
         P = self.n_params
-        pattern = sp.csr_matrix(self.M != 0) if not sp.issparse(self.M) else (self.M != 0).tocsr()
-        if decouple:
+        sparse = sp.issparse(self.M)
+        pattern = (self.M != 0).tocsc() if sparse else self.M != 0
+        constraint_pattern = A != 0
+        if not decouple:
+            label = np.zeros(P, dtype=int)
+        elif sparse:
             # Variables are linked when a basis row or a constraint row holds both.
-            incidence = sp.vstack([pattern, sp.csr_matrix(A != 0)]).astype(float)
+            incidence = sp.vstack([pattern, sp.csr_matrix(constraint_pattern)]).astype(float)
             _, label = connected_components((incidence.T @ incidence) != 0, directed=False)
-            components = [np.flatnonzero(label == c) for c in np.unique(label)]
         else:
-            components = [np.arange(P)]
-        pattern = pattern.tocsc()
-        dense = np.asarray(self.M.toarray() if sp.issparse(self.M) else self.M)
+            rows = np.vstack([pattern, constraint_pattern]).astype(float)
+            label = _component_labels((rows.T @ rows) != 0)
         equal = lower == upper
         blocks = []
-        for columns in components:
-            touched = np.unique(pattern[:, columns].indices)
-            sub = dense[np.ix_(touched, columns)]
-            inside = np.abs(A[:, columns]).sum(axis=1) > 0 if A.shape[0] else np.zeros(0, dtype=bool)
+        for c in np.unique(label):
+            columns = np.flatnonzero(label == c)
+            if sparse:
+                touched = np.unique(pattern[:, columns].indices)
+                # Only this block's rows are densified (never the whole M beyond DENSE_LIMIT).
+                sub = self.M[touched][:, columns].toarray()
+            else:
+                touched = np.flatnonzero(pattern[:, columns].any(axis=1))
+                sub = self.M[np.ix_(touched, columns)]
+            inside = constraint_pattern[:, columns].any(axis=1)
             eq_rows = np.flatnonzero(inside & equal)
             in_rows = np.flatnonzero(inside & ~equal)
+            owner = self.row_basis[touched]
+            bases = np.unique(owner)
+            gram = np.zeros((bases.size, columns.size, columns.size))
+            linear = np.zeros((bases.size, columns.size))
+            for slot, k in enumerate(bases):
+                mine = owner == k
+                rows_k = sub[mine]
+                gram[slot] = rows_k.T @ rows_k
+                linear[slot] = rows_k.T @ self.r[touched[mine]]
             blocks.append(
                 QPBlock(
                     columns=columns,
                     rows=touched,
                     M=sub,
-                    A_eq=A[np.ix_(eq_rows, columns)] if eq_rows.size else np.zeros((0, columns.size)),
+                    A_eq=A[np.ix_(eq_rows, columns)],
                     b_eq=lower[eq_rows],
-                    C=A[np.ix_(in_rows, columns)] if in_rows.size else np.zeros((0, columns.size)),
+                    C=A[np.ix_(in_rows, columns)],
                     lower=np.clip(lower[in_rows], -_INFINITE, _INFINITE),
                     upper=np.clip(upper[in_rows], -_INFINITE, _INFINITE),
                     labels=[labels[i] for i in in_rows],
+                    bases=bases,
+                    gram=gram,
+                    linear=linear,
                 )
             )
         return blocks
 
+    def _null_space_groups(self) -> tuple[list[_NullSpaceGroup], list[int], str | None]:
+        """Factorise the equalities of every equality-only block once; group blocks of one size."""
+        reduced: dict[tuple[int, int], list[tuple[int, np.ndarray, np.ndarray]]] = {}
+        inequality, infeasible = [], None
+        for index, block in enumerate(self.blocks):
+            if block.has_inequalities:
+                inequality.append(index)
+                continue
+            n = block.columns.size
+            if block.A_eq.shape[0]:
+                u, sigma, vt = np.linalg.svd(block.A_eq, full_matrices=True)
+                tolerance = max(block.A_eq.shape) * np.finfo(float).eps * float(sigma.max(initial=0.0))
+                rank = int(np.sum(sigma > tolerance))
+                offset = vt[:rank].T @ ((u[:, :rank].T @ block.b_eq) / sigma[:rank])
+                null = vt[rank:].T
+                residual = float(np.abs(block.A_eq @ offset - block.b_eq).max())
+                if not residual <= 1e-7 * max(1.0, float(np.abs(block.b_eq).max(initial=0.0))) and infeasible is None:
+                    infeasible = (
+                        f"the equality constraints cannot all hold ({self.context}); residual {residual:.3g}"
+                    )
+            else:
+                offset, null = np.zeros(n), np.eye(n)
+            reduced.setdefault((n, null.shape[1]), []).append((index, offset, null))
+        groups = []
+        for (n, rank), members in reduced.items():
+            width = max(self.blocks[i].bases.size for i, _, _ in members)
+            B = len(members)
+            bases = np.full((B, width), self.n_bases, dtype=int)
+            gram = np.zeros((B, width, rank * rank))
+            linear = np.zeros((B, width, rank))
+            for b, (index, offset, null) in enumerate(members):
+                block = self.blocks[index]
+                K_b = block.bases.size
+                bases[b, :K_b] = block.bases
+                projected = null.T @ block.gram @ null  # (K_b, R, R)
+                gram[b, :K_b] = projected.reshape(K_b, rank * rank)
+                linear[b, :K_b] = (block.gram @ offset - block.linear) @ null
+            groups.append(
+                _NullSpaceGroup(
+                    blocks=np.array([i for i, _, _ in members]),
+                    columns=np.array([self.blocks[i].columns for i, _, _ in members]).reshape(B, n),
+                    offset=np.array([o for _, o, _ in members]).reshape(B, n),
+                    null=np.array([z for _, _, z in members]).reshape(B, n, rank),
+                    bases=bases,
+                    gram=gram,
+                    linear=linear,
+                    regularisation=self.rho * np.eye(rank),
+                )
+            )
+        return groups, inequality, infeasible
+
     def _block_system(self, block: QPBlock, row_weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """ProxQP's ``H`` and ``g`` (``1/2 p^T H p + g^T p``) of one block."""
+        """ProxQP's ``H`` and ``g`` (``1/2 p^T H p + g^T p``) of one block, from per-row weights."""
         weights = row_weights[block.rows]
         weighted = block.M * weights[:, None]
         H = 2.0 * (block.M.T @ weighted)
         H[block.diagonal] += 2.0 * self.rho
         g = -2.0 * (weighted.T @ self.r[block.rows])
         return H, g
+
+    def _block_hessian(self, block: QPBlock, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The same ``H`` and ``g`` from the per-basis weights (K,), by the block's Gram matrices."""
+        n = block.columns.size
+        w = weights[block.bases]
+        H = 2.0 * (w @ block.gram.reshape(w.size, n * n)).reshape(n, n)
+        H[block.diagonal] += 2.0 * self.rho
+        return H, -2.0 * (w @ block.linear)
 
     # -- solving ------------------------------------------------------------------
     def basis_values(self, p: np.ndarray) -> np.ndarray:
@@ -219,7 +382,7 @@ class FastQP:
 
     def _check(self, weights: np.ndarray) -> np.ndarray:
         weights = np.asarray(weights, dtype=float)
-        if weights.shape != (self.n_bases,) or not np.all(np.isfinite(weights)) or np.any(weights < 0):
+        if weights.shape != (self.n_bases,) or not np.isfinite(weights).all() or (weights < 0).any():
             raise ConfigError(
                 f"weights must be {self.n_bases} finite nonnegative numbers, got shape {weights.shape}"
                 + (f" with min {np.min(weights):.3g}" if weights.size else "")
@@ -234,18 +397,25 @@ class FastQP:
         InfeasibleError
             If the constraints cannot all hold.
         SolverError
-            If ProxQP does not converge, or a KKT system is singular.
+            If ProxQP does not converge.
         """
         weights = self._check(weights)
+        if self._infeasible is not None:
+            raise InfeasibleError(self._infeasible)
         began = time.perf_counter()
-        row_weights = weights[self.row_basis]
         p = np.zeros(self.n_params)
-        for index, block in enumerate(self.blocks):
-            H, g = self._block_system(block, row_weights)
-            if block.has_inequalities:
-                p[block.columns] = self._solve_inequality_block(index, block, H, g)
+        padded = np.append(weights, 0.0)
+        for group in self._groups:
+            if group.rank:
+                hessian, linear = group.reduced_system(padded)
+                step = np.linalg.solve(hessian, -linear[..., None])
+                p[group.columns] = group.offset + (group.null @ step)[..., 0]
             else:
-                p[block.columns] = self._solve_kkt(block, H, g)
+                p[group.columns] = group.offset
+        for index in self._inequality_blocks:
+            block = self.blocks[index]
+            H, g = self._block_hessian(block, weights)
+            p[block.columns] = self._solve_inequality_block(index, block, H, g)
         self.last_solve_time = time.perf_counter() - began
         self.solves += 1
         return p
@@ -259,31 +429,26 @@ class FastQP:
 
     @staticmethod
     def _kkt_solve(H: np.ndarray, rows: np.ndarray, g: np.ndarray, rhs_rows: np.ndarray) -> np.ndarray:
+        """``[H rows^T; rows 0] [x; lambda] = [-g; rhs_rows]`` by LAPACK directly (these systems
+        have a few to a few dozen unknowns: numpy's wrapper cost more than the solve).
+
+        Raises numpy.linalg.LinAlgError when the system is singular.
+        """
         n, m = H.shape[0], rows.shape[0]
         if m == 0:
-            return np.linalg.solve(H, -g)
-        kkt = np.zeros((n + m, n + m))
-        kkt[:n, :n] = H
-        kkt[:n, n:] = rows.T
-        kkt[n:, :n] = rows
-        return np.linalg.solve(kkt, np.concatenate([-g, rhs_rows]))
-
-    def _solve_kkt(self, block: QPBlock, H: np.ndarray, g: np.ndarray) -> np.ndarray:
-        n = H.shape[0]
-        try:
-            solution = self._kkt_solve(H, block.A_eq, g, block.b_eq)
-        except np.linalg.LinAlgError as error:
-            raise SolverError(
-                f"the KKT system of an equality-only block is singular ({self.context}): "
-                "redundant or conflicting equality constraints"
-            ) from error
-        if block.A_eq.shape[0]:
-            residual = float(np.abs(block.A_eq @ solution[:n] - block.b_eq).max())
-            if not residual <= 1e-7 * max(1.0, float(np.abs(block.b_eq).max(initial=0.0))):
-                raise InfeasibleError(
-                    f"the equality constraints cannot all hold ({self.context}); residual {residual:.3g}"
-                )
-        return solution[:n]
+            _, solution, info = _posv(H, -g)
+            if info == 0:
+                return solution
+            _, _, solution, info = _gesv(H, -g)
+        else:
+            kkt = np.zeros((n + m, n + m))
+            kkt[:n, :n] = H
+            kkt[:n, n:] = rows.T
+            kkt[n:, :n] = rows
+            _, _, solution, info = _gesv(kkt, np.concatenate([-g, rhs_rows]))
+        if info != 0:
+            raise np.linalg.LinAlgError("singular KKT system")
+        return solution
 
     def _active_set_search(
         self, block: QPBlock, H: np.ndarray, g: np.ndarray, active: np.ndarray, side: np.ndarray
@@ -294,18 +459,25 @@ class FastQP:
         a multiplier of the wrong sign drops its row, else the most violated
         inequality joins. Returned only once every KKT condition holds.
         """
-        active, side = list(active), list(side)
+        active, side = [int(i) for i in active], [float(v) for v in side]
         n, n_eq = H.shape[0], block.A_eq.shape[0]
-        for _step in range(self.active_set_steps if block.active is not None else max(self.active_set_steps, 2 * n + 4)):
-            rows_active = np.asarray(active, dtype=int)
-            signs = np.asarray(side, dtype=float)
-            bound = np.where(signs > 0, block.upper[rows_active], block.lower[rows_active])
-            rows = np.vstack([block.A_eq, block.C[rows_active]]) if active else block.A_eq
+        C, upper, lower = block.C, block.upper, block.lower
+        high, low = upper + block.slack, lower - block.slack
+        steps = self.active_set_steps if block.active is not None else max(self.active_set_steps, 2 * n + 4)
+        for _step in range(steps):
+            rows_active = np.array(active, dtype=int)
+            signs = np.array(side)
+            if active:
+                bound = np.where(signs > 0, upper[rows_active], lower[rows_active])
+                rows = np.vstack([block.A_eq, C[rows_active]]) if n_eq else C[rows_active]
+                rhs = np.concatenate([block.b_eq, bound]) if n_eq else bound
+            else:
+                rows, rhs = block.A_eq, block.b_eq
             try:
-                solution = self._kkt_solve(H, rows, g, np.concatenate([block.b_eq, bound]))
+                solution = self._kkt_solve(H, rows, g, rhs)
             except np.linalg.LinAlgError:
                 return None
-            if not np.all(np.isfinite(solution)):
+            if not np.isfinite(solution).all():
                 return None
             x = solution[:n]
             if active:
@@ -314,9 +486,9 @@ class FastQP:
                 if multipliers[worst] < -1e-9 * max(1.0, float(np.abs(multipliers).max())):
                     del active[worst], side[worst]
                     continue
-            values = block.C @ x
-            over = values - block.upper - block.slack
-            under = block.lower - block.slack - values
+            values = C @ x
+            over = values - high
+            under = low - values
             violation = np.maximum(over, under)
             row = int(np.argmax(violation))
             if violation[row] <= 0:
@@ -393,17 +565,25 @@ class FastQP:
 
         Differentiates the KKT system of the equalities and the inequalities
         active at the last solve (held as equalities): with ``z`` the adjoint,
-        ``K z = [dL/dp; 0]``, ``dL/dw_k = -2 (L_k z)^T (L_k p - r_k)``.
-        ``p`` must be the last solution for these ``weights``.
+        ``K z = [dL/dp; 0]``, ``dL/dw_k = -2 (L_k z)^T (L_k p - r_k)``. On an
+        equality-only block the adjoint is ``Z (Z^T H Z)^-1 Z^T dL/dp`` through
+        the null space factorised once. ``p`` must be the last solution for these ``weights``.
         """
         weights = self._check(weights)
         loss_gradient = np.asarray(loss_gradient, dtype=float)
-        row_weights = weights[self.row_basis]
         adjoint = np.zeros(self.n_params)
-        for block in self.blocks:
-            H, _ = self._block_system(block, row_weights)
+        padded = np.append(weights, 0.0)
+        for group in self._groups:
+            if not group.rank:
+                continue
+            hessian, _ = group.reduced_system(padded)
+            projected = np.swapaxes(group.null, 1, 2) @ loss_gradient[group.columns][..., None]
+            adjoint[group.columns] = (group.null @ np.linalg.solve(2.0 * hessian, projected))[..., 0]
+        for index in self._inequality_blocks:
+            block = self.blocks[index]
+            H, _ = self._block_hessian(block, weights)
             rows = block.A_eq
-            if block.has_inequalities and block.active is not None and block.active.size:
+            if block.active is not None and block.active.size:
                 rows = np.vstack([rows, block.C[block.active]])
             n, m = H.shape[0], rows.shape[0]
             kkt = np.zeros((n + m, n + m))

@@ -70,6 +70,24 @@ class PSMSpace(CharacteristicSpace):
         self.order = int(order)
         self.cut_points = np.asarray(transform.cut_points, dtype=float)
         self.dimension_names = tuple(f"lateral_{i + 1}" for i in range(transform.n_joints - 1))
+        # Fixed by the cut points: segment widths, and the rows of U at each cut point (the
+        # integral of u over every whole segment before it), so the maps need no Python loops.
+        self._widths = np.diff(self.cut_points)
+        self._last_segment = self._widths.size - 1
+        self._size = (self.n_timing, self.n_params)
+        # per derivative (position, direction, curvature): the monomials' factors and exponents
+        powers = np.arange(self.order)
+        self._monomials = []
+        for derivative in range(3):
+            factor = np.ones(self.order)
+            for k in range(derivative):
+                factor = factor * np.maximum(powers - k, 0)
+            self._monomials.append((factor, np.maximum(powers - derivative, 0)))
+        self._cut_integrals = np.zeros((self.cut_points.size, self.cut_points.size))
+        for j in range(1, self.cut_points.size):
+            self._cut_integrals[j] = self._cut_integrals[j - 1]
+            self._cut_integrals[j, j - 1] += 0.5 * self._widths[j - 1]
+            self._cut_integrals[j, j] += 0.5 * self._widths[j - 1]
         self.context: Context | None = None
         self._curves: weakref.WeakKeyDictionary[Demonstration, ExpertCurves] = weakref.WeakKeyDictionary()
         self._profiles: weakref.WeakKeyDictionary[Demonstration, PhaseProfile] = weakref.WeakKeyDictionary()
@@ -133,9 +151,8 @@ class PSMSpace(CharacteristicSpace):
     def locate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Segment index (clipped to the first/last) and local phase tau of each x."""
         x = np.asarray(x, dtype=float)
-        segment = np.clip(np.searchsorted(self.cut_points, x, side="right") - 1, 0, self.n_segments - 1)
-        width = np.diff(self.cut_points)[segment]
-        return segment, (x - self.cut_points[segment]) / width
+        segment = np.minimum(np.maximum(np.searchsorted(self.cut_points, x, side="right") - 1, 0), self._last_segment)
+        return segment, (x - self.cut_points[segment]) / self._widths[segment]
 
     # -- linear maps ------------------------------------------------------------------
     def _effort_rows(self, x: np.ndarray) -> np.ndarray:
@@ -148,14 +165,13 @@ class PSMSpace(CharacteristicSpace):
     def _integral_rows(self, x: np.ndarray) -> np.ndarray:
         """Rows of U(x) = integral from c_0 to x of u (extrapolated linearly)."""
         segment, tau = self.locate(x)
-        widths = np.diff(self.cut_points)
-        rows = np.zeros((x.size, self.n_params))
-        for m, (j, t) in enumerate(zip(segment, tau)):
-            for k in range(j):
-                rows[m, k] += 0.5 * widths[k]
-                rows[m, k + 1] += 0.5 * widths[k]
-            rows[m, j] += widths[j] * (t - 0.5 * t * t)
-            rows[m, j + 1] += widths[j] * 0.5 * t * t
+        n_timing, n_params = self._size
+        rows = np.zeros((x.size, n_params))
+        rows[:, :n_timing] = self._cut_integrals[segment]
+        width = self._widths[segment]
+        every = np.arange(x.size)
+        rows[every, segment] += width * (tau - 0.5 * tau * tau)
+        rows[every, segment + 1] += width * 0.5 * tau * tau
         return rows
 
     def model_map(self, characteristic: str, dim: int | None, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -172,15 +188,14 @@ class PSMSpace(CharacteristicSpace):
         if dim is None or not 0 <= dim < self.n_lateral:
             raise ConfigError(f"characteristic {characteristic!r} needs a lateral dimension in 0..{self.n_lateral - 1}")
         segment, tau = self.locate(x)
-        widths = np.diff(self.cut_points)
-        rows = np.zeros((x.size, self.n_params))
-        powers = np.arange(self.order)
-        factor = np.ones(self.order)
-        for _ in range(derivative):
-            factor = factor * np.maximum(powers - _, 0)
-        exponents = np.maximum(powers - derivative, 0)
-        for m, (j, t) in enumerate(zip(segment, tau)):
-            rows[m, self.lateral_index(dim, j)] = factor * t**exponents / widths[j] ** derivative
+        n_timing, n_params = self._size
+        rows = np.zeros((x.size, n_params))
+        factor, exponents = self._monomials[derivative]
+        columns = n_timing + (dim * self._widths.size + segment)[:, None] * self.order + np.arange(self.order)
+        values = factor * tau[:, None] ** exponents
+        if derivative:
+            values /= (self._widths[segment] ** derivative)[:, None]
+        rows[np.arange(x.size)[:, None], columns] = values
         return rows, np.zeros(x.size)
 
     # -- expert side ------------------------------------------------------------------
