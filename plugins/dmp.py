@@ -349,13 +349,15 @@ class DMPModel(psmkit.TrajectoryModel):
         weights = cp.Variable((n, self.n_basis))
         scaled = np.ones((n, self.n_basis))
         objective = 0
+        # Per block, F^T F and F^T targets once (T x B products), not per joint: joint j's rows
+        # are amplitude[j] * F, so its Gram matrix is amplitude[j]^2 F^T F.
+        products = [(features.T @ features, features.T @ targets, amplitude) for features, targets, amplitude in blocks]
         for j in range(n):
             gram = np.zeros((self.n_basis, self.n_basis))
             linear = np.zeros(self.n_basis)
-            for features, targets, amplitude in blocks:
-                rows = amplitude[j] * features
-                gram = gram + rows.T @ rows / n_samples
-                linear = linear + rows.T @ targets[:, j] / n_samples
+            for shared, cross, amplitude in products:
+                gram = gram + amplitude[j] ** 2 * shared / n_samples
+                linear = linear + amplitude[j] * cross[:, j] / n_samples
             ridge = self.regularization * float(np.mean(np.diag(gram)))
             hessian = gram + ridge * np.eye(self.n_basis)
             # Jacobi scaling w = u / sqrt(diag H) of each joint's (separable) block, to a unit

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.interpolate import make_smoothing_spline
-from scipy.signal import savgol_filter
+from scipy.signal import oaconvolve, savgol_coeffs, savgol_filter
 
 from psmkit.errors import ConfigError, TooFewSamplesError
 
@@ -27,6 +27,11 @@ __all__ = ["derivatives", "is_uniform"]
 UNIFORM_RTOL = 1e-3
 #: The smoothing spline's equivalent-kernel bandwidth is ``window_s`` divided by this.
 SPLINE_BANDWIDTH_DIVISOR = 6.0
+#: Savitzky-Golay windows up to this many samples are filtered directly (``savgol_filter``);
+#: longer ones by FFT convolution. The direct filter costs T x window, and the window
+#: grows with the sampling rate (0.1 s is 10,001 samples at 100 kHz: 3 x 100k samples
+#: took 30 s); the FFT costs T log T and agrees to round-off (4e-13 of the peak, measured).
+DIRECT_WINDOW = 255
 
 
 def is_uniform(t: np.ndarray) -> bool:
@@ -78,10 +83,7 @@ def derivatives(
         if window > n_samples:
             window = n_samples if n_samples % 2 else n_samples - 1
         order = min(polyorder, window - 1)
-        smooth = savgol_filter(y, window, order, deriv=0, axis=0, mode="interp")
-        first = savgol_filter(y, window, order, deriv=1, delta=dt, axis=0, mode="interp")
-        second = savgol_filter(y, window, order, deriv=2, delta=dt, axis=0, mode="interp")
-        return smooth, first, second
+        return tuple(_savgol(y, window, order, deriv, dt) for deriv in range(3))  # type: ignore[return-value]
     columns = y.reshape(n_samples, -1)
     rate = (n_samples - 1) / float(t[-1] - t[0])
     penalty = rate * (window_s / SPLINE_BANDWIDTH_DIVISOR) ** 4
@@ -91,3 +93,23 @@ def derivatives(
         for k in range(3):
             outputs[k][:, j] = spline(t, nu=k)
     return tuple(out.reshape(y.shape) for out in outputs)  # type: ignore[return-value]
+
+
+def _savgol(y: np.ndarray, window: int, order: int, deriv: int, delta: float) -> np.ndarray:
+    """``savgol_filter(y, window, order, deriv, delta, axis=0, mode="interp")``, by FFT beyond
+    :data:`DIRECT_WINDOW` samples: the same convolution inside, the same polynomial fit to
+    the first and last window at the ends."""
+    if window <= DIRECT_WINDOW or deriv > order:
+        return savgol_filter(y, window, order, deriv=deriv, delta=delta, axis=0, mode="interp")
+    columns = y.reshape(y.shape[0], -1)
+    coefficients = savgol_coeffs(window, order, deriv=deriv, delta=delta)
+    out = np.empty_like(columns)
+    half = window // 2
+    out[half : columns.shape[0] - half] = oaconvolve(columns, coefficients[:, None], mode="valid", axes=0)
+    positions = np.arange(window, dtype=float)
+    for start, stop, first in ((0, half, 0), (columns.shape[0] - half, columns.shape[0], columns.shape[0] - window)):
+        fit = np.polyfit(positions, columns[first : first + window], order)  # (order + 1, m), highest first
+        for _ in range(deriv):
+            fit = fit[:-1] * np.arange(fit.shape[0] - 1, 0, -1)[:, None]
+        out[start:stop] = np.polyval(fit, np.arange(start - first, stop - first, dtype=float)[:, None]) / delta**deriv
+    return out.reshape(y.shape)
