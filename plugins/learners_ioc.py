@@ -308,6 +308,15 @@ class _CutLP:
         status = self.highs.run()
         model_status = self.highs.getModelStatus()
         if model_status != self.optimal:
+            # The warm dual simplex can stall on large, badly scaled cut sets (seen at K = 1691
+            # after 189 iterations, cut coefficients from 5e-7 to 1e7: status 'Unknown', also
+            # from scratch); the interior-point solver with crossover solved that LP.
+            self.highs.clearSolver()
+            self.highs.setOptionValue("solver", "ipm")
+            status = self.highs.run()
+            self.highs.setOptionValue("solver", "choose")
+            model_status = self.highs.getModelStatus()
+        if model_status != self.optimal:
             raise SolverError(
                 f"cutting_plane: the cut LP returned status {self.highs.modelStatusToString(model_status)!r} "
                 f"at iteration {iteration} (HiGHS run status {status})"

@@ -107,11 +107,15 @@ def _smoothing_spline(start: float, width: float, samples: np.ndarray, penalty: 
 
 
 class _Column:
-    """One column of a vector-valued spline, called like a scalar spline."""
+    """One column of a vector-valued spline, as a scalar spline on the same knots.
 
-    def __init__(self, spline, column: int) -> None:
-        self.spline = spline
+    Evaluating the vector-valued spline and keeping one column evaluated all n
+    columns per call (at n = 30, 2.4 of the 4 s spent computing expert values).
+    """
+
+    def __init__(self, spline: BSpline, column: int) -> None:
+        self.spline = BSpline.construct_fast(spline.t, np.ascontiguousarray(spline.c[:, column]), spline.k)
         self.column = column
 
     def __call__(self, x: np.ndarray, nu: int = 0) -> np.ndarray:
-        return self.spline(x, nu=nu)[..., self.column]
+        return self.spline(x, nu=nu)

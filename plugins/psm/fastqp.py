@@ -221,17 +221,32 @@ class FastQP:
         elif dense:
             self.M = np.vstack([L.toarray() if sp.issparse(L) else np.asarray(L, dtype=float) for L, _ in terms])
         else:
-            self.M = sp.vstack([sp.csr_matrix(L) for L, _ in terms], format="csr")
+            # One COO assembly of every term's nonzeros (a csr_matrix per term cost 0.3 ms each,
+            # 1.5 s for the 5073 terms of n = 30, s = 20).
+            rows, cols, values, offset = [], [], [], 0
+            for L, _ in terms:
+                if sp.issparse(L):
+                    part = sp.coo_matrix(L)
+                    r_, c_, v_ = part.row, part.col, part.data
+                else:
+                    flat = np.ascontiguousarray(L, dtype=float).ravel()
+                    where = np.flatnonzero(flat != 0)  # 10x faster than np.nonzero on floats
+                    r_, c_ = np.divmod(where, self.n_params)
+                    v_ = flat[where]
+                rows.append(r_ + offset)
+                cols.append(c_)
+                values.append(v_)
+                offset += L.shape[0]
+            self.M = sp.csr_matrix(
+                (np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))), shape=(offset, self.n_params)
+            )
         self.r = np.concatenate([np.asarray(r, dtype=float) for _, r in terms]) if terms else np.zeros(0)
         self.row_basis = np.repeat(np.arange(self.n_bases), [L.shape[0] for L, _ in terms]).astype(int)
         squares = self.M.multiply(self.M) if sp.issparse(self.M) else self.M**2
         column_norms = np.asarray(squares.sum(axis=0)).ravel()
         self.rho = REGULARISATION * max(float(column_norms.mean()) if column_norms.size else 0.0, 1e-12)
-        with_rows = [c for c in self.constraint_sets if c.A.shape[0]]
-        A = (
-            np.vstack([c.A.toarray() if sp.issparse(c.A) else c.A for c in with_rows])
-            if with_rows else np.zeros((0, self.n_params))
-        )
+        with_rows = [c.A.toarray() if sp.issparse(c.A) else np.asarray(c.A, dtype=float) for c in self.constraint_sets if c.A.shape[0]]
+        A = (with_rows[0] if len(with_rows) == 1 else np.vstack(with_rows)) if with_rows else np.zeros((0, self.n_params))
         lower = np.concatenate([c.lower for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
         upper = np.concatenate([c.upper for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
         labels = [label for c in self.constraint_sets for label in c.labels]
@@ -254,7 +269,7 @@ class FastQP:
     def _split(self, A, lower, upper, labels, decouple: bool) -> list[QPBlock]:
         P = self.n_params
         sparse = sp.issparse(self.M)
-        pattern = (self.M != 0).tocsc() if sparse else self.M != 0
+        pattern = self.M != 0
         constraint_pattern = A != 0
         if not decouple:
             label = np.zeros(P, dtype=int)
@@ -266,17 +281,29 @@ class FastQP:
             rows = np.vstack([pattern, constraint_pattern]).astype(float)
             label = _component_labels((rows.T @ rows) != 0)
         equal = lower == upper
+        # Every row lies in one block (its variables are linked by it): the block of any of its
+        # columns. A row without nonzeros (an empty basis row) belongs to none.
+        if sparse:
+            csr = self.M.tocsr()
+            filled = np.diff(csr.indptr) > 0
+            basis_rows = np.full(csr.shape[0], -1)
+            basis_rows[filled] = label[csr.indices[csr.indptr[:-1][filled]]]
+        else:
+            basis_rows = np.where(pattern.any(axis=1), label[np.argmax(pattern, axis=1)], -1)
+        constraint_rows = (
+            np.where(constraint_pattern.any(axis=1), label[np.argmax(constraint_pattern, axis=1)], -1)
+            if A.shape[0] else np.zeros(0, dtype=int)
+        )
         blocks = []
         for c in np.unique(label):
             columns = np.flatnonzero(label == c)
+            touched = np.flatnonzero(basis_rows == c)
             if sparse:
-                touched = np.unique(pattern[:, columns].indices)
                 # Only this block's rows are densified (never the whole M beyond DENSE_LIMIT).
-                sub = self.M[touched][:, columns].toarray()
+                sub = csr[touched][:, columns].toarray()
             else:
-                touched = np.flatnonzero(pattern[:, columns].any(axis=1))
                 sub = self.M[np.ix_(touched, columns)]
-            inside = constraint_pattern[:, columns].any(axis=1)
+            inside = constraint_rows == c
             eq_rows = np.flatnonzero(inside & equal)
             in_rows = np.flatnonzero(inside & ~equal)
             owner = self.row_basis[touched]
