@@ -6,14 +6,21 @@ and its PROXQP interface (which densifies every call) dominate. :class:`FastQP`
 takes the same terms and constraint blocks and keeps
 
 - the stacked map ``M`` (the rows of every ``L_k``; sparse beyond
-  :data:`DENSE_LIMIT` parameters) and ``r``, so that
-  ``H(w) = 2 (M^T diag(w_rows) M + rho I)`` and ``g(w) = -2 M^T (w_rows * r)``
-  (never one dense Gram matrix per basis);
+  :data:`DENSE_LIMIT` parameters) and ``r``, for the basis values;
 - the decoupled blocks of the problem: variables linked by a basis or a
-  constraint row form one block (connected components). For the PSM these are
-  the ``n - 1`` lateral blocks, each equality-only and solved exactly by one
-  KKT linear system, and the timing block ``(k, c)`` with the inequalities,
-  solved by ``proxsuite.proxqp.dense``, warm-started from the previous result
+  constraint row form one block (connected components), each with the Gram
+  matrices ``M_k^T M_k`` and ``M_k^T r_k`` of the bases that touch it, so a
+  block's ``H(w)`` and ``g(w)`` are one weighted sum each (a block touches the
+  bases of one coordinate, never one dense Gram matrix per basis over all P);
+- for the equality-only blocks (the PSM's ``n - 1`` lateral blocks), their
+  equalities factorised once: ``x = x0 + Z y`` (least-norm ``x0``, orthonormal
+  null-space basis ``Z``), with the per-basis Gram matrices projected on ``Z``.
+  A re-solve is a weighted sum and an ``R x R`` solve per block (R = 6 for the
+  built-in model, against a 34-row KKT system), blocks of one size batched;
+- the timing block ``(k, c)`` with the inequalities: the KKT system of the
+  previous optimal active set (only H and g change), kept when every KKT
+  condition holds, else a few primal-dual active-set steps, else
+  ``proxsuite.proxqp.dense`` warm-started from its previous result
   (proxsuite 0.8.0 crashes if that warm start is enabled before the first
   solve, so the first solve is cold).
 
@@ -21,7 +28,7 @@ It minimises the same objective as :class:`~psmkit.convex.WeightedQP`,
 ``sum_k w_k ||L_k p - r_k||^2 + rho ||p||^2`` with the same ``rho``, and
 offers the exact sensitivity of the optimum to the weights
 (:meth:`FastQP.weight_gradient`), through the KKT system of the equalities and
-the active inequalities.
+the active inequalities (on equality-only blocks through the same null space).
 
 Notation
 --------
@@ -87,7 +94,14 @@ class QPBlock:
     def __post_init__(self) -> None:
         finite = np.where(np.abs(self.upper) < _INFINITE, self.upper, self.lower)
         self.slack = 1e-9 * np.maximum(1.0, np.abs(finite))
+        self.high, self.low = self.upper + self.slack, self.lower - self.slack
         self.diagonal = np.diag_indices(self.columns.size)
+        #: ProxQP's form ``H = 2 (sum_k w_k G_k + rho I)``, ``g = -2 sum_k w_k c_k`` as two products.
+        n = self.columns.size
+        self.hessian_terms = 2.0 * self.gram.reshape(self.gram.shape[0], n * n)
+        self.gradient_terms = -2.0 * self.linear
+        #: The KKT matrix and right-hand side of the last optimal active set (H, g filled per solve).
+        self.warm: tuple | None = None
 
     @property
     def has_inequalities(self) -> bool:
@@ -126,13 +140,17 @@ class _NullSpaceGroup:
         """R, the free directions of each block."""
         return int(self.null.shape[2])
 
+    def __post_init__(self) -> None:
+        B, R = self.null.shape[0], self.null.shape[2]
+        self._shape = (B, R, R)
+        self._stacked = np.concatenate([self.gram, self.linear], axis=2)  # one product per re-solve
+
     def reduced_system(self, padded: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``sum_k w_k A_k + rho I`` (B, R, R) and ``sum_k w_k b_k`` (B, R) for weights
         ``padded`` (K + 1,: the last one 0)."""
-        weights = padded[self.bases][:, None, :]
-        B, R = self.bases.shape[0], self.rank
-        hessian = (weights @ self.gram).reshape(B, R, R) + self.regularisation
-        return hessian, (weights @ self.linear)[:, 0, :]
+        B, R, _ = self._shape
+        both = (padded[self.bases][:, None, :] @ self._stacked)[:, 0, :]
+        return both[:, : R * R].reshape(B, R, R) + self.regularisation, both[:, R * R :]
 
 
 _CONTROLLER: list = []
@@ -278,8 +296,12 @@ class FastQP:
             incidence = sp.vstack([pattern, sp.csr_matrix(constraint_pattern)]).astype(float)
             _, label = connected_components((incidence.T @ incidence) != 0, directed=False)
         else:
-            rows = np.vstack([pattern, constraint_pattern]).astype(float)
-            label = _component_labels((rows.T @ rows) != 0)
+            # rows repeat their patterns (a basis' quadrature rows, the grid inequalities): the
+            # distinct patterns link the same variables
+            rows = np.ascontiguousarray(np.vstack([pattern, constraint_pattern]))
+            _, first = np.unique(rows.view(np.dtype((np.void, rows.shape[1]))), return_index=True)
+            distinct = rows[first].astype(float)
+            label = _component_labels((distinct.T @ distinct) != 0)
         equal = lower == upper
         # Every row lies in one block (its variables are linked by it): the block of any of its
         # columns. A row without nonzeros (an empty basis row) belongs to none.
@@ -306,15 +328,24 @@ class FastQP:
             inside = constraint_rows == c
             eq_rows = np.flatnonzero(inside & equal)
             in_rows = np.flatnonzero(inside & ~equal)
+            # per-basis Gram matrices and linear terms: the rows of M are grouped by basis
+            # (row_basis is non-decreasing), so one sum of outer products per run of rows
             owner = self.row_basis[touched]
-            bases = np.unique(owner)
-            gram = np.zeros((bases.size, columns.size, columns.size))
-            linear = np.zeros((bases.size, columns.size))
-            for slot, k in enumerate(bases):
-                mine = owner == k
-                rows_k = sub[mine]
-                gram[slot] = rows_k.T @ rows_k
-                linear[slot] = rows_k.T @ self.r[touched[mine]]
+            if owner.size:
+                starts = np.flatnonzero(np.concatenate([[True], owner[1:] != owner[:-1]]))
+                bases = owner[starts]
+                counts = np.diff(np.append(starts, owner.size))
+                target = self.r[touched]
+                if np.all(counts == counts[0]):  # every basis has as many rows: batched products
+                    stacked = sub.reshape(bases.size, counts[0], columns.size)
+                    gram = np.swapaxes(stacked, 1, 2) @ stacked
+                    linear = (np.swapaxes(stacked, 1, 2) @ target.reshape(bases.size, counts[0], 1))[..., 0]
+                else:
+                    gram = np.add.reduceat(sub[:, :, None] * sub[:, None, :], starts, axis=0)
+                    linear = np.add.reduceat(sub * target[:, None], starts, axis=0)
+            else:
+                bases = np.zeros(0, dtype=int)
+                gram, linear = np.zeros((0, columns.size, columns.size)), np.zeros((0, columns.size))
             blocks.append(
                 QPBlock(
                     columns=columns,
@@ -397,9 +428,9 @@ class FastQP:
         """The same ``H`` and ``g`` from the per-basis weights (K,), by the block's Gram matrices."""
         n = block.columns.size
         w = weights[block.bases]
-        H = 2.0 * (w @ block.gram.reshape(w.size, n * n)).reshape(n, n)
+        H = (w @ block.hessian_terms).reshape(n, n)
         H[block.diagonal] += 2.0 * self.rho
-        return H, -2.0 * (w @ block.linear)
+        return H, w @ block.gradient_terms
 
     # -- solving ------------------------------------------------------------------
     def basis_values(self, p: np.ndarray) -> np.ndarray:
@@ -489,7 +520,7 @@ class FastQP:
         active, side = [int(i) for i in active], [float(v) for v in side]
         n, n_eq = H.shape[0], block.A_eq.shape[0]
         C, upper, lower = block.C, block.upper, block.lower
-        high, low = upper + block.slack, lower - block.slack
+        high, low = block.high, block.low
         steps = self.active_set_steps if block.active is not None else max(self.active_set_steps, 2 * n + 4)
         for _step in range(steps):
             rows_active = np.array(active, dtype=int)
@@ -526,7 +557,49 @@ class FastQP:
             side.append(1.0 if over[row] > under[row] else -1.0)
         return None
 
+    def _warm_solve(self, block: QPBlock, H: np.ndarray, g: np.ndarray) -> np.ndarray | None:
+        """The KKT solve of the previous optimal active set, kept when every KKT condition
+        holds (multipliers of the right sign, no inequality violated), else None.
+
+        The first step of :meth:`_active_set_search` from that set, with its KKT matrix
+        kept between solves (only H and g change): the common case of a re-solve.
+        """
+        n, n_eq = H.shape[0], block.A_eq.shape[0]
+        if block.warm is None or block.warm[0] is not block.active:
+            active = block.active
+            bound = np.where(block.side > 0, block.upper[active], block.lower[active])
+            rows = np.vstack([block.A_eq, block.C[active]])
+            m = rows.shape[0]
+            kkt = np.zeros((n + m, n + m))
+            kkt[:n, n:] = rows.T
+            kkt[n:, :n] = rows
+            block.warm = (active, kkt, np.concatenate([np.zeros(n), block.b_eq, bound]), m)
+        _, kkt, rhs, m = block.warm
+        if m == 0:
+            _, x, info = _posv(H, -g)
+        else:
+            kkt[:n, :n] = H
+            rhs[:n] = -g
+            _, _, solution, info = _gesv(kkt, rhs)
+            x = solution[:n]
+            if info == 0 and block.active.size:
+                multipliers = solution[n + n_eq :] * block.side
+                if multipliers.min() < -1e-9 * max(1.0, float(np.abs(multipliers).max())):
+                    return None
+        if info != 0:
+            return None
+        values = block.C @ x
+        # NaN fails both comparisons, so a non-finite solution is never kept
+        if not ((values <= block.high) & (values >= block.low)).all():
+            return None
+        return x
+
     def _solve_inequality_block(self, index: int, block: QPBlock, H: np.ndarray, g: np.ndarray) -> np.ndarray:
+        if self.active_set_steps and block.active is not None:
+            x = self._warm_solve(block, H, g)
+            if x is not None:
+                self.active_set_hits += 1
+                return x
         if self.active_set_steps:
             # From the previous optimal active set, or on a first solve from none: small
             # blocks with few active rows are solved exactly in a few KKT steps, also

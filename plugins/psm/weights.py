@@ -7,8 +7,9 @@ own phase range, final state free), built once per demonstration and re-solved
 as the weights change.
 
 The inner QP is solved on the fast path by default (:class:`psmkit_plugins.psm.fastqp.FastQP`:
-the lateral blocks by one KKT solve each, the timing block by ProxQP warm
-re-solves); ``fast=False`` uses the CVXPY model (:class:`psmkit.convex.WeightedQP`)
+the lateral blocks in their equalities' null space, factorised once per
+demonstration, the timing block from its previous active set, ProxQP when that
+fails); ``fast=False`` uses the CVXPY model (:class:`psmkit.convex.WeightedQP`)
 with the model's configured solver. It offers every capability of
 :data:`psmkit.LEARNING_CAPABILITIES`: leave-one-out values, the optimal
 parameters, weight gradients through the KKT system (fast path only) and
@@ -142,7 +143,7 @@ class PSMWeightProblem(WeightLearningProblem):
         demo = self.demos[demo_index]
         space = self.model.space
         curves = space.curves(demo)
-        profile = space.transform.profile(demo, strict=False)
+        profile = space.profile(demo)  # cached; the same repair, never refused
         x_start = np.array([curves.x_range[0]])
         speed = float(np.sqrt(max(curves("kinetic_energy", None, x_start)[0], 0.0)))
         slopes = [float(curves("direction", dim, x_start)[0]) for dim in range(space.n_lateral)]
