@@ -272,6 +272,7 @@ class FastQP:
             self.blocks = self._split(A, lower, upper, labels, decouple)
             self._groups, self._inequality_blocks, self._infeasible = self._null_space_groups()
         self._solvers: list[object | None] = [None] * len(self.blocks)
+        self._last: tuple[np.ndarray, list] | None = None
         self.solves = 0
         self.last_solve_time = 0.0
         self.proxqp_solves = 0
@@ -463,17 +464,23 @@ class FastQP:
         began = time.perf_counter()
         p = np.zeros(self.n_params)
         padded = np.append(weights, 0.0)
+        systems: list[np.ndarray | None] = []
         for group in self._groups:
             if group.rank:
                 hessian, linear = group.reduced_system(padded)
                 step = np.linalg.solve(hessian, -linear[..., None])
                 p[group.columns] = group.offset + (group.null @ step)[..., 0]
+                systems.append(hessian)
             else:
                 p[group.columns] = group.offset
+                systems.append(None)
         for index in self._inequality_blocks:
             block = self.blocks[index]
             H, g = self._block_hessian(block, weights)
             p[block.columns] = self._solve_inequality_block(index, block, H, g)
+            systems.append(H)
+        # kept for weight_gradient, which follows a solve with the same weights
+        self._last = (weights.copy(), systems)
         self.last_solve_time = time.perf_counter() - began
         self.solves += 1
         return p
@@ -673,15 +680,17 @@ class FastQP:
         loss_gradient = np.asarray(loss_gradient, dtype=float)
         adjoint = np.zeros(self.n_params)
         padded = np.append(weights, 0.0)
-        for group in self._groups:
+        last = self._last
+        systems = last[1] if last is not None and np.array_equal(last[0], weights) else None
+        for slot, group in enumerate(self._groups):
             if not group.rank:
                 continue
-            hessian, _ = group.reduced_system(padded)
+            hessian = systems[slot] if systems is not None else group.reduced_system(padded)[0]
             projected = np.swapaxes(group.null, 1, 2) @ loss_gradient[group.columns][..., None]
             adjoint[group.columns] = (group.null @ np.linalg.solve(2.0 * hessian, projected))[..., 0]
-        for index in self._inequality_blocks:
+        for slot, index in enumerate(self._inequality_blocks, start=len(self._groups)):
             block = self.blocks[index]
-            H, _ = self._block_hessian(block, weights)
+            H = systems[slot] if systems is not None else self._block_hessian(block, weights)[0]
             rows = block.A_eq
             if block.active is not None and block.active.size:
                 rows = np.vstack([rows, block.C[block.active]])
@@ -691,6 +700,10 @@ class FastQP:
             kkt[:n, n:] = rows.T
             kkt[n:, :n] = rows
             rhs = np.concatenate([loss_gradient[block.columns], np.zeros(m)])
-            adjoint[block.columns] = np.linalg.lstsq(kkt, rhs, rcond=None)[0][:n]
+            _, _, solution, info = _gesv(kkt, rhs)
+            if info != 0 or not np.isfinite(solution).all():
+                # degenerate active rows (linearly dependent): the least-squares adjoint
+                solution = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
+            adjoint[block.columns] = solution[:n]
         residual = self.M @ p - self.r
         return -2.0 * np.bincount(self.row_basis, (self.M @ adjoint) * residual, minlength=self.n_bases)

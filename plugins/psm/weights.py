@@ -27,7 +27,7 @@ from psmkit.convex import WeightedQP
 from psmkit.demonstration import Demonstration
 from psmkit.errors import ConfigError, UnsupportedError
 from psmkit.interfaces import Basis, BasisObjective, WeightLearningProblem
-from psmkit.objectives import basis_integral, characteristic_quadratic
+from psmkit.objectives import basis_integral, segment_quadrature
 from psmkit_plugins.psm.fastqp import FastQP
 
 if TYPE_CHECKING:
@@ -220,17 +220,16 @@ class PSMWeightProblem(WeightLearningProblem):
             if characteristic not in known:
                 raise ConfigError(f"the psm has no characteristic {characteristic!r}; known: {sorted(known)}")
             dims: list[int | None] = list(range(space.n_lateral)) if known[characteristic] else [None]
+            # characteristic_quadratic on every non-empty segment, with one model_map and one
+            # expert-curve call per dimension (the rows are the same, computed pointwise)
+            quadrature = [segment_quadrature(*bound.segment_domain(j)) for j in range(space.n_segments)]
+            quadrature = [(x, w) for x, w in quadrature if w.any()]
+            nodes = np.concatenate([x for x, _ in quadrature])
+            root = np.sqrt(np.concatenate([w for _, w in quadrature]))
             rows, targets = [], []
             for dim in dims:
-                for segment in range(space.n_segments):
-                    low, high = bound.segment_domain(segment)
-                    if high <= low:
-                        continue
-                    L, r = characteristic_quadratic(
-                        bound, characteristic, dim, low, high,
-                        lambda x, dim=dim, characteristic=characteristic: space.expert_values(demo, characteristic, dim, x),
-                    )
-                    rows.append(L)
-                    targets.append(r)
+                A, b = bound.model_map(characteristic, dim, nodes)
+                rows.append(root[:, None] * A)
+                targets.append(root * (space.expert_values(demo, characteristic, dim, nodes) - b))
             out.append((characteristic, np.vstack(rows), np.concatenate(targets)))
         return out
