@@ -15,8 +15,11 @@ enormous penalty and flattens the signal; a 1 Hz sine's velocity came out
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.interpolate import make_smoothing_spline
+from scipy.ndimage import convolve1d
 from scipy.signal import oaconvolve, savgol_coeffs, savgol_filter
 
 from psmkit.errors import ConfigError, TooFewSamplesError
@@ -28,7 +31,8 @@ UNIFORM_RTOL = 1e-3
 #: The smoothing spline's equivalent-kernel bandwidth is ``window_s`` divided by this.
 SPLINE_BANDWIDTH_DIVISOR = 6.0
 #: Savitzky-Golay windows up to this many samples are filtered directly (``savgol_filter``);
-#: longer ones by FFT convolution. The direct filter costs T x window, and the window
+#: longer ones by FFT convolution (both with the edge fits as cached linear maps). The direct
+#: filter costs T x window, and the window
 #: grows with the sampling rate (0.1 s is 10,001 samples at 100 kHz: 3 x 100k samples
 #: took 30 s); the FFT costs T log T and agrees to round-off (4e-13 of the peak, measured).
 DIRECT_WINDOW = 255
@@ -96,20 +100,50 @@ def derivatives(
 
 
 def _savgol(y: np.ndarray, window: int, order: int, deriv: int, delta: float) -> np.ndarray:
-    """``savgol_filter(y, window, order, deriv, delta, axis=0, mode="interp")``, by FFT beyond
-    :data:`DIRECT_WINDOW` samples: the same convolution inside, the same polynomial fit to
-    the first and last window at the ends."""
-    if window <= DIRECT_WINDOW or deriv > order:
+    """``savgol_filter(y, window, order, deriv, delta, axis=0, mode="interp")``, faster.
+
+    Inside, the same convolution (``convolve1d``, by FFT beyond :data:`DIRECT_WINDOW`
+    samples); at each end, the same least-squares polynomial fitted to the first
+    (last) window, applied as a cached linear map instead of one ``polyfit`` per call
+    (savgol_filter's edge fits were half of the time to grade a demonstration).
+    Agrees with savgol_filter to round-off.
+    """
+    if deriv > order:
         return savgol_filter(y, window, order, deriv=deriv, delta=delta, axis=0, mode="interp")
     columns = y.reshape(y.shape[0], -1)
     coefficients = savgol_coeffs(window, order, deriv=deriv, delta=delta)
-    out = np.empty_like(columns)
-    half = window // 2
-    out[half : columns.shape[0] - half] = oaconvolve(columns, coefficients[:, None], mode="valid", axes=0)
-    positions = np.arange(window, dtype=float)
-    for start, stop, first in ((0, half, 0), (columns.shape[0] - half, columns.shape[0], columns.shape[0] - window)):
-        fit = np.polyfit(positions, columns[first : first + window], order)  # (order + 1, m), highest first
-        for _ in range(deriv):
-            fit = fit[:-1] * np.arange(fit.shape[0] - 1, 0, -1)[:, None]
-        out[start:stop] = np.polyval(fit, np.arange(start - first, stop - first, dtype=float)[:, None]) / delta**deriv
+    T, half = columns.shape[0], window // 2
+    if window <= DIRECT_WINDOW:
+        out = convolve1d(columns, coefficients, axis=0, mode="constant")
+    else:
+        out = np.empty_like(columns)
+        out[half : T - half] = oaconvolve(columns, coefficients[:, None], mode="valid", axes=0)
+    fit, first, last = _edge_maps(window, order, deriv)
+    scale = 1.0 / delta**deriv
+    out[:half] = (first @ (fit @ columns[:window])) * scale
+    out[T - half :] = (last @ (fit @ columns[T - window :])) * scale
     return out.reshape(y.shape)
+
+
+@functools.lru_cache(maxsize=32)
+def _edge_maps(window: int, order: int, deriv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The least-squares polynomial of degree ``order`` through a window of unit-spaced
+    samples (savgol_filter's interp mode), in centred, scaled positions: the map from the
+    samples to its coefficients (order + 1, window), and the ``deriv``-th derivative of
+    the monomials at the first and last ``window // 2`` positions (half, order + 1).
+    Memory linear in the window (a window-squared map would grow with T squared at a
+    fixed duration)."""
+    half = window // 2
+    centre = 0.5 * (window - 1)
+    scale = max(centre, 1.0)
+    powers = np.arange(order + 1)
+    fit = np.linalg.pinv(((np.arange(window) - centre) / scale)[:, None] ** powers)
+    factor = np.ones(order + 1)
+    for k in range(deriv):
+        factor = factor * (powers - k)
+    exponents = np.maximum(powers - deriv, 0)
+
+    def monomials(positions: np.ndarray) -> np.ndarray:
+        return factor * ((positions - centre) / scale)[:, None] ** exponents / scale**deriv
+
+    return fit, monomials(np.arange(half, dtype=float)), monomials(np.arange(window - half, window, dtype=float))
