@@ -30,11 +30,11 @@ __all__ = ["derivatives", "is_uniform"]
 UNIFORM_RTOL = 1e-3
 #: The smoothing spline's equivalent-kernel bandwidth is ``window_s`` divided by this.
 SPLINE_BANDWIDTH_DIVISOR = 6.0
-#: Savitzky-Golay windows up to this many samples are filtered directly (``savgol_filter``);
-#: longer ones by FFT convolution (both with the edge fits as cached linear maps). The direct
-#: filter costs T x window, and the window
-#: grows with the sampling rate (0.1 s is 10,001 samples at 100 kHz: 3 x 100k samples
-#: took 30 s); the FFT costs T log T and agrees to round-off (4e-13 of the peak, measured).
+#: Savitzky-Golay windows up to this many samples are convolved directly (``convolve1d``,
+#: as ``savgol_filter`` does), longer ones by FFT; the end fits are cached linear maps either
+#: way. The direct convolution costs T x window, and the window grows with the sampling
+#: rate (0.1 s is 10,001 samples at 100 kHz: 3 x 100k samples took 30 s); the FFT costs
+#: T log T and agrees to round-off (4e-13 of the peak, measured).
 DIRECT_WINDOW = 255
 
 
