@@ -498,6 +498,21 @@ def markdown(results: dict) -> str:
     return "\n".join(lines)
 
 
+def _quiet_highs_banner() -> None:
+    """HiGHS prints its banner on stdout when the first instance is made: make it with
+    stdout sent to stderr, so the tables alone go to stdout."""
+    import highspy
+
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--exercise", default="lateral_raise")
@@ -523,6 +538,7 @@ def main(argv: list[str] | None = None) -> int:
     unknown = sorted(set(sections) - set(SECTIONS))
     if unknown:
         parser.error(f"unknown sections {unknown}; choose from {SECTIONS}")
+    _quiet_highs_banner()
     registry = psmkit.load_registry()
     results: dict = {
         "exercise": args.exercise,

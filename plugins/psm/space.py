@@ -73,7 +73,10 @@ class PSMSpace(CharacteristicSpace):
         # Fixed by the cut points: segment widths, and the rows of U at each cut point (the
         # integral of u over every whole segment before it), so the maps need no Python loops.
         self._widths = np.diff(self.cut_points)
-        self._last_segment = self._widths.size - 1
+        # searchsorted on the interior cut points gives the segment already clipped to 0..S-1
+        self._interior = self.cut_points[1:-1].copy()
+        self._powers = np.arange(self.order)
+        self._start_rows: tuple[float, np.ndarray] | None = None
         self._size = (self.n_timing, self.n_params)
         # per derivative (position, direction, curvature): the monomials' factors and exponents
         powers = np.arange(self.order)
@@ -151,7 +154,7 @@ class PSMSpace(CharacteristicSpace):
     def locate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Segment index (clipped to the first/last) and local phase tau of each x."""
         x = np.asarray(x, dtype=float)
-        segment = np.minimum(np.maximum(np.searchsorted(self.cut_points, x, side="right") - 1, 0), self._last_segment)
+        segment = np.searchsorted(self._interior, x, side="right")
         return segment, (x - self.cut_points[segment]) / self._widths[segment]
 
     # -- linear maps ------------------------------------------------------------------
@@ -175,13 +178,19 @@ class PSMSpace(CharacteristicSpace):
         return rows
 
     def model_map(self, characteristic: str, dim: int | None, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        x = np.atleast_1d(np.asarray(x, dtype=float))
+        x = np.asarray(x, dtype=float)
+        if x.ndim != 1:
+            x = x.reshape(-1)
         if characteristic == "effort":
             return self._effort_rows(x), np.zeros(x.size)
         if characteristic == "kinetic_energy":
             context = self._require_context()
-            start = self._integral_rows(np.array([context.x_start]))[0]
-            return 2.0 * (self._integral_rows(x) - start), np.full(x.size, context.energy_start)
+            # U(x_start) once per context (a bound copy starts from its parent's cache: keyed)
+            cached = self._start_rows
+            if cached is None or cached[0] != context.x_start:
+                cached = (context.x_start, self._integral_rows(np.array([context.x_start]))[0])
+                self._start_rows = cached
+            return 2.0 * (self._integral_rows(x) - cached[1]), np.full(x.size, context.energy_start)
         derivative = {"position": 0, "direction": 1, "curvature": 2}.get(characteristic)
         if derivative is None:
             raise ConfigError(f"the psm has no characteristic {characteristic!r}; known: {sorted(CHARACTERISTICS)}")
@@ -191,7 +200,7 @@ class PSMSpace(CharacteristicSpace):
         n_timing, n_params = self._size
         rows = np.zeros((x.size, n_params))
         factor, exponents = self._monomials[derivative]
-        columns = n_timing + (dim * self._widths.size + segment)[:, None] * self.order + np.arange(self.order)
+        columns = n_timing + (dim * self._widths.size + segment)[:, None] * self.order + self._powers
         values = factor * tau[:, None] ** exponents
         if derivative:
             values /= (self._widths[segment] ** derivative)[:, None]
