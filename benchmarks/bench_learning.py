@@ -67,6 +67,11 @@ TRAINING_SAMPLES = (10_000, 100_000)
 TRAINING_MODELS = ("psm", "dmp", "gmm")
 TRAINING_BUDGET_S = 300.0
 SECTIONS = ("learners", "inner", "growth", "training", "grading")
+#: ProxQP's iteration cap in the bare replay. The reference learner queries weights with
+#: many exact zeros, where ProxQP can run to 100,000 iterations per solve (a replay took 3 minutes,
+#: most of it in a few solves); solves that reach the cap are counted (``bare_unsolved``), and the sum is
+#: then a lower bound of the bare time.
+BARE_MAX_ITER = 1_000
 
 
 def _objectives(registry):
@@ -113,7 +118,7 @@ def _bare_solver(problem, demo_index: int):
 
     solver = proxqp.dense.QP(fast.n_params, block.A_eq.shape[0], block.C.shape[0])
     solver.settings.eps_abs, solver.settings.eps_rel = 1e-9, 0.0
-    solver.settings.max_iter = 100000
+    solver.settings.max_iter = BARE_MAX_ITER
     solver.settings.eps_primal_inf = solver.settings.eps_dual_inf = 1e-10
     solver.settings.verbose = False
     return solver, block, system
@@ -416,13 +421,14 @@ def markdown(results: dict) -> str:
         lines += [
             f"Weight learning, {results['exercise']}, 3 demonstrations, n = 4, s = 6 (median of {results['repeats']}):",
             "",
-            "| learner | wall [ms] | CPU [ms] | iterations | inner solves | bare ProxQP sum [ms] | wall / bare |",
+            "| learner | wall [ms] | CPU [ms] | iterations | inner solves | bare ProxQP sum [ms] (at the iteration cap) | wall / bare |",
             "|---|---|---|---|---|---|---|",
         ]
         for name, e in learners.items():
+            capped = f" ({e['bare_unsolved']})" if e.get("bare_unsolved") else ""
             lines.append(
                 f"| {name} | {_f(e['wall_ms'])} | {_f(e['cpu_ms'])} | {e['iterations']} | {e['solves']} "
-                f"| {_f(e.get('bare_solver_ms'))} | {_f(e.get('ratio_to_bare'), 2)} |"
+                f"| {_f(e.get('bare_solver_ms'))}{capped} | {_f(e.get('ratio_to_bare'), 2)} |"
             )
         lines.append("")
     inner = results.get("inner")
@@ -543,6 +549,8 @@ def main(argv: list[str] | None = None) -> int:
     results: dict = {
         "exercise": args.exercise,
         "repeats": args.repeats,
+        "growth_budget_s": GROWTH_BUDGET_S,
+        "bare_max_iter": BARE_MAX_ITER,
         "machine": {"cpus": os.cpu_count(), "load_average_at_start": list(os.getloadavg())},
     }
     if "learners" in sections:
