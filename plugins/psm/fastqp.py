@@ -6,14 +6,21 @@ and its PROXQP interface (which densifies every call) dominate. :class:`FastQP`
 takes the same terms and constraint blocks and keeps
 
 - the stacked map ``M`` (the rows of every ``L_k``; sparse beyond
-  :data:`DENSE_LIMIT` parameters) and ``r``, so that
-  ``H(w) = 2 (M^T diag(w_rows) M + rho I)`` and ``g(w) = -2 M^T (w_rows * r)``
-  (never one dense Gram matrix per basis);
+  :data:`DENSE_LIMIT` parameters) and ``r``, for the basis values;
 - the decoupled blocks of the problem: variables linked by a basis or a
-  constraint row form one block (connected components). For the PSM these are
-  the ``n - 1`` lateral blocks, each equality-only and solved exactly by one
-  KKT linear system, and the timing block ``(k, c)`` with the inequalities,
-  solved by ``proxsuite.proxqp.dense``, warm-started from the previous result
+  constraint row form one block (connected components), each with the Gram
+  matrices ``M_k^T M_k`` and ``M_k^T r_k`` of the bases that touch it, so a
+  block's ``H(w)`` and ``g(w)`` are one weighted sum each (a block touches the
+  bases of one coordinate, never one dense Gram matrix per basis over all P);
+- for the equality-only blocks (the PSM's ``n - 1`` lateral blocks), their
+  equalities factorised once: ``x = x0 + Z y`` (least-norm ``x0``, orthonormal
+  null-space basis ``Z``), with the per-basis Gram matrices projected on ``Z``.
+  A re-solve is a weighted sum and an ``R x R`` solve per block (R = 6 for the
+  built-in model, against a 34-row KKT system), blocks of one size batched;
+- the timing block ``(k, c)`` with the inequalities: the KKT system of the
+  previous optimal active set (only H and g change), kept when every KKT
+  condition holds, else a few primal-dual active-set steps, else
+  ``proxsuite.proxqp.dense`` warm-started from its previous result
   (proxsuite 0.8.0 crashes if that warm start is enabled before the first
   solve, so the first solve is cold).
 
@@ -21,7 +28,7 @@ It minimises the same objective as :class:`~psmkit.convex.WeightedQP`,
 ``sum_k w_k ||L_k p - r_k||^2 + rho ||p||^2`` with the same ``rho``, and
 offers the exact sensitivity of the optimum to the weights
 (:meth:`FastQP.weight_gradient`), through the KKT system of the equalities and
-the active inequalities.
+the active inequalities (on equality-only blocks through the same null space).
 
 Notation
 --------
@@ -31,18 +38,21 @@ P : parameters; K : bases; m : stacked rows of all ``L_k``.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg.lapack import dgesv as _gesv
+from scipy.linalg.lapack import dposv as _posv
 from scipy.sparse.csgraph import connected_components
 
 from psmkit.convex import REGULARISATION, QPSolution
 from psmkit.errors import ConfigError, InfeasibleError, SolverError
 from psmkit.interfaces import LinearConstraints
 
-__all__ = ["FastQP", "QPBlock"]
+__all__ = ["FastQP", "QPBlock", "one_blas_thread"]
 
 #: Largest number of parameters for which the stacked map M is kept dense.
 DENSE_LIMIT = 500
@@ -58,6 +68,9 @@ class QPBlock:
 
     columns : (P_b,) parameter indices. rows : (m_b,) stacked basis rows touching them.
     A_eq, b_eq : equalities on the block. C, lower, upper : inequalities (may be empty).
+    bases : (K_b,) the bases with rows in the block; gram (K_b, P_b, P_b) and linear
+    (K_b, P_b) their ``M_k^T M_k`` and ``M_k^T r_k`` on the block, so that a block's
+    ``H(w)`` and ``g(w)`` are one weighted sum each (no pass over the rows per solve).
     """
 
     columns: np.ndarray
@@ -69,6 +82,9 @@ class QPBlock:
     lower: np.ndarray
     upper: np.ndarray
     labels: list[str]
+    bases: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    gram: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    linear: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     #: Tolerance of the inequality check, per row.
     slack: np.ndarray = field(default_factory=lambda: np.zeros(0))
     #: The last optimal active set (rows of C) and their bounds (+1 upper, -1 lower).
@@ -78,12 +94,94 @@ class QPBlock:
     def __post_init__(self) -> None:
         finite = np.where(np.abs(self.upper) < _INFINITE, self.upper, self.lower)
         self.slack = 1e-9 * np.maximum(1.0, np.abs(finite))
+        self.high, self.low = self.upper + self.slack, self.lower - self.slack
         self.diagonal = np.diag_indices(self.columns.size)
+        #: ProxQP's form ``H = 2 (sum_k w_k G_k + rho I)``, ``g = -2 sum_k w_k c_k`` as two products.
+        n = self.columns.size
+        self.hessian_terms = 2.0 * self.gram.reshape(self.gram.shape[0], n * n)
+        self.gradient_terms = -2.0 * self.linear
+        #: The KKT matrix and right-hand side of the last optimal active set (H, g filled per solve).
+        self.warm: tuple | None = None
 
     @property
     def has_inequalities(self) -> bool:
         """Whether the block needs an iterative QP solver (else one KKT solve)."""
         return self.C.shape[0] > 0
+
+
+@dataclass
+class _NullSpaceGroup:
+    """Equality-only blocks of one size, solved together in their equalities' null spaces.
+
+    The equalities ``A_eq x = b_eq`` of a block do not change with the weights, so
+    they are factorised once: ``x = x0 + Z y`` with ``x0`` the least-norm solution
+    and ``Z`` (P_b, R) an orthonormal null-space basis (``Z^T x0 = 0``). The block's
+    objective is then ``y^T (sum_k w_k A_k + rho I) y + 2 y^T sum_k w_k b_k + const``
+    with ``A_k = Z^T M_k^T M_k Z`` and ``b_k = Z^T M_k^T (M_k x0 - r_k)`` kept per
+    basis: a re-solve is one weighted sum and one R x R solve per block, all blocks of
+    the group in one batched call.
+
+    blocks : (B,) indices into :attr:`FastQP.blocks`; columns, offset : (B, P_b);
+    null : (B, P_b, R); bases : (B, K_g), padded with the index of a zero weight;
+    gram : (B, K_g, R * R); linear : (B, K_g, R).
+    """
+
+    blocks: np.ndarray
+    columns: np.ndarray
+    offset: np.ndarray
+    null: np.ndarray
+    bases: np.ndarray
+    gram: np.ndarray
+    linear: np.ndarray
+    regularisation: np.ndarray
+
+    @property
+    def rank(self) -> int:
+        """R, the free directions of each block."""
+        return int(self.null.shape[2])
+
+    def __post_init__(self) -> None:
+        B, R = self.null.shape[0], self.null.shape[2]
+        self._shape = (B, R, R)
+        self._stacked = np.concatenate([self.gram, self.linear], axis=2)  # one product per re-solve
+
+    def reduced_system(self, padded: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``sum_k w_k A_k + rho I`` (B, R, R) and ``sum_k w_k b_k`` (B, R) for weights
+        ``padded`` (K + 1,: the last one 0)."""
+        B, R, _ = self._shape
+        both = (padded[self.bases][:, None, :] @ self._stacked)[:, 0, :]
+        return both[:, : R * R].reshape(B, R, R) + self.regularisation, both[:, R * R :]
+
+
+_CONTROLLER: list = []
+
+
+@contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """BLAS on one thread inside the block.
+
+    The matrices here are small (tens to hundreds of rows): a threaded BLAS only
+    contends, and on a loaded 2-core machine it made building one demonstration's
+    FastQP 15x slower (24 ms against 1.5 ms). The controller is made once (about
+    1 ms); entering the limit then costs about 15 us.
+    """
+    if not _CONTROLLER:
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER.append(ThreadpoolController())
+    with _CONTROLLER[0].limit(limits=1, user_api="blas"):
+        yield
+
+
+def _component_labels(linked: np.ndarray) -> np.ndarray:
+    """Connected components of a small symmetric boolean adjacency (P, P): the smallest
+    index each variable reaches, by repeated squaring of the reachability matrix."""
+    reach = (linked | np.eye(linked.shape[0], dtype=bool)).astype(float)
+    while True:
+        wider = ((reach @ reach) > 0).astype(float)
+        if np.array_equal(wider, reach):
+            return np.argmax(reach, axis=1)
+        reach = wider
 
 
 class FastQP:
@@ -141,20 +239,40 @@ class FastQP:
         elif dense:
             self.M = np.vstack([L.toarray() if sp.issparse(L) else np.asarray(L, dtype=float) for L, _ in terms])
         else:
-            self.M = sp.vstack([sp.csr_matrix(L) for L, _ in terms], format="csr")
+            # One COO assembly of every term's nonzeros (a csr_matrix per term cost 0.3 ms each,
+            # 1.5 s for the 5073 terms of n = 30, s = 20).
+            rows, cols, values, offset = [], [], [], 0
+            for L, _ in terms:
+                if sp.issparse(L):
+                    part = sp.coo_matrix(L)
+                    r_, c_, v_ = part.row, part.col, part.data
+                else:
+                    flat = np.ascontiguousarray(L, dtype=float).ravel()
+                    where = np.flatnonzero(flat != 0)  # 10x faster than np.nonzero on floats
+                    r_, c_ = np.divmod(where, self.n_params)
+                    v_ = flat[where]
+                rows.append(r_ + offset)
+                cols.append(c_)
+                values.append(v_)
+                offset += L.shape[0]
+            self.M = sp.csr_matrix(
+                (np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))), shape=(offset, self.n_params)
+            )
         self.r = np.concatenate([np.asarray(r, dtype=float) for _, r in terms]) if terms else np.zeros(0)
         self.row_basis = np.repeat(np.arange(self.n_bases), [L.shape[0] for L, _ in terms]).astype(int)
         squares = self.M.multiply(self.M) if sp.issparse(self.M) else self.M**2
         column_norms = np.asarray(squares.sum(axis=0)).ravel()
         self.rho = REGULARISATION * max(float(column_norms.mean()) if column_norms.size else 0.0, 1e-12)
-        A = np.vstack([c.A for c in self.constraint_sets if c.A.shape[0]]) if any(
-            c.A.shape[0] for c in self.constraint_sets
-        ) else np.zeros((0, self.n_params))
+        with_rows = [c.A.toarray() if sp.issparse(c.A) else np.asarray(c.A, dtype=float) for c in self.constraint_sets if c.A.shape[0]]
+        A = (with_rows[0] if len(with_rows) == 1 else np.vstack(with_rows)) if with_rows else np.zeros((0, self.n_params))
         lower = np.concatenate([c.lower for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
         upper = np.concatenate([c.upper for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
         labels = [label for c in self.constraint_sets for label in c.labels]
-        self.blocks = self._split(A, lower, upper, labels, decouple)
+        with one_blas_thread():
+            self.blocks = self._split(A, lower, upper, labels, decouple)
+            self._groups, self._inequality_blocks, self._infeasible = self._null_space_groups()
         self._solvers: list[object | None] = [None] * len(self.blocks)
+        self._last: tuple[np.ndarray, list] | None = None
         self.solves = 0
         self.last_solve_time = 0.0
         self.proxqp_solves = 0
@@ -169,47 +287,151 @@ class FastQP:
     # -- structure ----------------------------------------------------------------
     def _split(self, A, lower, upper, labels, decouple: bool) -> list[QPBlock]:
         P = self.n_params
-        pattern = sp.csr_matrix(self.M != 0) if not sp.issparse(self.M) else (self.M != 0).tocsr()
-        if decouple:
+        sparse = sp.issparse(self.M)
+        pattern = self.M != 0
+        constraint_pattern = A != 0
+        if not decouple:
+            label = np.zeros(P, dtype=int)
+        elif sparse:
             # Variables are linked when a basis row or a constraint row holds both.
-            incidence = sp.vstack([pattern, sp.csr_matrix(A != 0)]).astype(float)
+            incidence = sp.vstack([pattern, sp.csr_matrix(constraint_pattern)]).astype(float)
             _, label = connected_components((incidence.T @ incidence) != 0, directed=False)
-            components = [np.flatnonzero(label == c) for c in np.unique(label)]
         else:
-            components = [np.arange(P)]
-        pattern = pattern.tocsc()
-        dense = np.asarray(self.M.toarray() if sp.issparse(self.M) else self.M)
+            # rows repeat their patterns (a basis' quadrature rows, the grid inequalities): the
+            # distinct patterns link the same variables
+            rows = np.ascontiguousarray(np.vstack([pattern, constraint_pattern]))
+            _, first = np.unique(rows.view(np.dtype((np.void, rows.shape[1]))), return_index=True)
+            distinct = rows[first].astype(float)
+            label = _component_labels((distinct.T @ distinct) != 0)
         equal = lower == upper
+        # Every row lies in one block (its variables are linked by it): the block of any of its
+        # columns. A row without nonzeros (an empty basis row) belongs to none.
+        if sparse:
+            csr = self.M.tocsr()
+            filled = np.diff(csr.indptr) > 0
+            basis_rows = np.full(csr.shape[0], -1)
+            basis_rows[filled] = label[csr.indices[csr.indptr[:-1][filled]]]
+        else:
+            basis_rows = np.where(pattern.any(axis=1), label[np.argmax(pattern, axis=1)], -1)
+        constraint_rows = (
+            np.where(constraint_pattern.any(axis=1), label[np.argmax(constraint_pattern, axis=1)], -1)
+            if A.shape[0] else np.zeros(0, dtype=int)
+        )
         blocks = []
-        for columns in components:
-            touched = np.unique(pattern[:, columns].indices)
-            sub = dense[np.ix_(touched, columns)]
-            inside = np.abs(A[:, columns]).sum(axis=1) > 0 if A.shape[0] else np.zeros(0, dtype=bool)
+        for c in np.unique(label):
+            columns = np.flatnonzero(label == c)
+            touched = np.flatnonzero(basis_rows == c)
+            if sparse:
+                # Only this block's rows are densified (never the whole M beyond DENSE_LIMIT).
+                sub = csr[touched][:, columns].toarray()
+            else:
+                sub = self.M[np.ix_(touched, columns)]
+            inside = constraint_rows == c
             eq_rows = np.flatnonzero(inside & equal)
             in_rows = np.flatnonzero(inside & ~equal)
+            # per-basis Gram matrices and linear terms: the rows of M are grouped by basis
+            # (row_basis is non-decreasing), so one sum of outer products per run of rows
+            owner = self.row_basis[touched]
+            if owner.size:
+                starts = np.flatnonzero(np.concatenate([[True], owner[1:] != owner[:-1]]))
+                bases = owner[starts]
+                counts = np.diff(np.append(starts, owner.size))
+                target = self.r[touched]
+                if np.all(counts == counts[0]):  # every basis has as many rows: batched products
+                    stacked = sub.reshape(bases.size, counts[0], columns.size)
+                    gram = np.swapaxes(stacked, 1, 2) @ stacked
+                    linear = (np.swapaxes(stacked, 1, 2) @ target.reshape(bases.size, counts[0], 1))[..., 0]
+                else:
+                    gram = np.add.reduceat(sub[:, :, None] * sub[:, None, :], starts, axis=0)
+                    linear = np.add.reduceat(sub * target[:, None], starts, axis=0)
+            else:
+                bases = np.zeros(0, dtype=int)
+                gram, linear = np.zeros((0, columns.size, columns.size)), np.zeros((0, columns.size))
             blocks.append(
                 QPBlock(
                     columns=columns,
                     rows=touched,
                     M=sub,
-                    A_eq=A[np.ix_(eq_rows, columns)] if eq_rows.size else np.zeros((0, columns.size)),
+                    A_eq=A[np.ix_(eq_rows, columns)],
                     b_eq=lower[eq_rows],
-                    C=A[np.ix_(in_rows, columns)] if in_rows.size else np.zeros((0, columns.size)),
+                    C=A[np.ix_(in_rows, columns)],
                     lower=np.clip(lower[in_rows], -_INFINITE, _INFINITE),
                     upper=np.clip(upper[in_rows], -_INFINITE, _INFINITE),
                     labels=[labels[i] for i in in_rows],
+                    bases=bases,
+                    gram=gram,
+                    linear=linear,
                 )
             )
         return blocks
 
+    def _null_space_groups(self) -> tuple[list[_NullSpaceGroup], list[int], str | None]:
+        """Factorise the equalities of every equality-only block once; group blocks of one size."""
+        reduced: dict[tuple[int, int], list[tuple[int, np.ndarray, np.ndarray]]] = {}
+        inequality, infeasible = [], None
+        for index, block in enumerate(self.blocks):
+            if block.has_inequalities:
+                inequality.append(index)
+                continue
+            n = block.columns.size
+            if block.A_eq.shape[0]:
+                u, sigma, vt = np.linalg.svd(block.A_eq, full_matrices=True)
+                tolerance = max(block.A_eq.shape) * np.finfo(float).eps * float(sigma.max(initial=0.0))
+                rank = int(np.sum(sigma > tolerance))
+                offset = vt[:rank].T @ ((u[:, :rank].T @ block.b_eq) / sigma[:rank])
+                null = vt[rank:].T
+                residual = float(np.abs(block.A_eq @ offset - block.b_eq).max())
+                if not residual <= 1e-7 * max(1.0, float(np.abs(block.b_eq).max(initial=0.0))) and infeasible is None:
+                    infeasible = (
+                        f"the equality constraints cannot all hold ({self.context}); residual {residual:.3g}"
+                    )
+            else:
+                offset, null = np.zeros(n), np.eye(n)
+            reduced.setdefault((n, null.shape[1]), []).append((index, offset, null))
+        groups = []
+        for (n, rank), members in reduced.items():
+            width = max(self.blocks[i].bases.size for i, _, _ in members)
+            B = len(members)
+            bases = np.full((B, width), self.n_bases, dtype=int)
+            gram = np.zeros((B, width, rank * rank))
+            linear = np.zeros((B, width, rank))
+            for b, (index, offset, null) in enumerate(members):
+                block = self.blocks[index]
+                K_b = block.bases.size
+                bases[b, :K_b] = block.bases
+                projected = null.T @ block.gram @ null  # (K_b, R, R)
+                gram[b, :K_b] = projected.reshape(K_b, rank * rank)
+                linear[b, :K_b] = (block.gram @ offset - block.linear) @ null
+            groups.append(
+                _NullSpaceGroup(
+                    blocks=np.array([i for i, _, _ in members]),
+                    columns=np.array([self.blocks[i].columns for i, _, _ in members]).reshape(B, n),
+                    offset=np.array([o for _, o, _ in members]).reshape(B, n),
+                    null=np.array([z for _, _, z in members]).reshape(B, n, rank),
+                    bases=bases,
+                    gram=gram,
+                    linear=linear,
+                    regularisation=self.rho * np.eye(rank),
+                )
+            )
+        return groups, inequality, infeasible
+
     def _block_system(self, block: QPBlock, row_weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """ProxQP's ``H`` and ``g`` (``1/2 p^T H p + g^T p``) of one block."""
+        """ProxQP's ``H`` and ``g`` (``1/2 p^T H p + g^T p``) of one block, from per-row weights."""
         weights = row_weights[block.rows]
         weighted = block.M * weights[:, None]
         H = 2.0 * (block.M.T @ weighted)
         H[block.diagonal] += 2.0 * self.rho
         g = -2.0 * (weighted.T @ self.r[block.rows])
         return H, g
+
+    def _block_hessian(self, block: QPBlock, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The same ``H`` and ``g`` from the per-basis weights (K,), by the block's Gram matrices."""
+        n = block.columns.size
+        w = weights[block.bases]
+        H = (w @ block.hessian_terms).reshape(n, n)
+        H[block.diagonal] += 2.0 * self.rho
+        return H, w @ block.gradient_terms
 
     # -- solving ------------------------------------------------------------------
     def basis_values(self, p: np.ndarray) -> np.ndarray:
@@ -219,7 +441,7 @@ class FastQP:
 
     def _check(self, weights: np.ndarray) -> np.ndarray:
         weights = np.asarray(weights, dtype=float)
-        if weights.shape != (self.n_bases,) or not np.all(np.isfinite(weights)) or np.any(weights < 0):
+        if weights.shape != (self.n_bases,) or not np.isfinite(weights).all() or (weights < 0).any():
             raise ConfigError(
                 f"weights must be {self.n_bases} finite nonnegative numbers, got shape {weights.shape}"
                 + (f" with min {np.min(weights):.3g}" if weights.size else "")
@@ -234,18 +456,31 @@ class FastQP:
         InfeasibleError
             If the constraints cannot all hold.
         SolverError
-            If ProxQP does not converge, or a KKT system is singular.
+            If ProxQP does not converge.
         """
         weights = self._check(weights)
+        if self._infeasible is not None:
+            raise InfeasibleError(self._infeasible)
         began = time.perf_counter()
-        row_weights = weights[self.row_basis]
         p = np.zeros(self.n_params)
-        for index, block in enumerate(self.blocks):
-            H, g = self._block_system(block, row_weights)
-            if block.has_inequalities:
-                p[block.columns] = self._solve_inequality_block(index, block, H, g)
+        padded = np.append(weights, 0.0)
+        systems: list[np.ndarray | None] = []
+        for group in self._groups:
+            if group.rank:
+                hessian, linear = group.reduced_system(padded)
+                step = np.linalg.solve(hessian, -linear[..., None])
+                p[group.columns] = group.offset + (group.null @ step)[..., 0]
+                systems.append(hessian)
             else:
-                p[block.columns] = self._solve_kkt(block, H, g)
+                p[group.columns] = group.offset
+                systems.append(None)
+        for index in self._inequality_blocks:
+            block = self.blocks[index]
+            H, g = self._block_hessian(block, weights)
+            p[block.columns] = self._solve_inequality_block(index, block, H, g)
+            systems.append(H)
+        # kept for weight_gradient, which follows a solve with the same weights
+        self._last = (weights.copy(), systems)
         self.last_solve_time = time.perf_counter() - began
         self.solves += 1
         return p
@@ -259,31 +494,26 @@ class FastQP:
 
     @staticmethod
     def _kkt_solve(H: np.ndarray, rows: np.ndarray, g: np.ndarray, rhs_rows: np.ndarray) -> np.ndarray:
+        """``[H rows^T; rows 0] [x; lambda] = [-g; rhs_rows]`` by LAPACK directly (these systems
+        have a few to a few dozen unknowns: numpy's wrapper cost more than the solve).
+
+        Raises numpy.linalg.LinAlgError when the system is singular.
+        """
         n, m = H.shape[0], rows.shape[0]
         if m == 0:
-            return np.linalg.solve(H, -g)
-        kkt = np.zeros((n + m, n + m))
-        kkt[:n, :n] = H
-        kkt[:n, n:] = rows.T
-        kkt[n:, :n] = rows
-        return np.linalg.solve(kkt, np.concatenate([-g, rhs_rows]))
-
-    def _solve_kkt(self, block: QPBlock, H: np.ndarray, g: np.ndarray) -> np.ndarray:
-        n = H.shape[0]
-        try:
-            solution = self._kkt_solve(H, block.A_eq, g, block.b_eq)
-        except np.linalg.LinAlgError as error:
-            raise SolverError(
-                f"the KKT system of an equality-only block is singular ({self.context}): "
-                "redundant or conflicting equality constraints"
-            ) from error
-        if block.A_eq.shape[0]:
-            residual = float(np.abs(block.A_eq @ solution[:n] - block.b_eq).max())
-            if not residual <= 1e-7 * max(1.0, float(np.abs(block.b_eq).max(initial=0.0))):
-                raise InfeasibleError(
-                    f"the equality constraints cannot all hold ({self.context}); residual {residual:.3g}"
-                )
-        return solution[:n]
+            _, solution, info = _posv(H, -g)
+            if info == 0:
+                return solution
+            _, _, solution, info = _gesv(H, -g)
+        else:
+            kkt = np.zeros((n + m, n + m))
+            kkt[:n, :n] = H
+            kkt[:n, n:] = rows.T
+            kkt[n:, :n] = rows
+            _, _, solution, info = _gesv(kkt, np.concatenate([-g, rhs_rows]))
+        if info != 0:
+            raise np.linalg.LinAlgError("singular KKT system")
+        return solution
 
     def _active_set_search(
         self, block: QPBlock, H: np.ndarray, g: np.ndarray, active: np.ndarray, side: np.ndarray
@@ -294,18 +524,25 @@ class FastQP:
         a multiplier of the wrong sign drops its row, else the most violated
         inequality joins. Returned only once every KKT condition holds.
         """
-        active, side = list(active), list(side)
+        active, side = [int(i) for i in active], [float(v) for v in side]
         n, n_eq = H.shape[0], block.A_eq.shape[0]
-        for _step in range(self.active_set_steps if block.active is not None else max(self.active_set_steps, 2 * n + 4)):
-            rows_active = np.asarray(active, dtype=int)
-            signs = np.asarray(side, dtype=float)
-            bound = np.where(signs > 0, block.upper[rows_active], block.lower[rows_active])
-            rows = np.vstack([block.A_eq, block.C[rows_active]]) if active else block.A_eq
+        C, upper, lower = block.C, block.upper, block.lower
+        high, low = block.high, block.low
+        steps = self.active_set_steps if block.active is not None else max(self.active_set_steps, 2 * n + 4)
+        for _step in range(steps):
+            rows_active = np.array(active, dtype=int)
+            signs = np.array(side)
+            if active:
+                bound = np.where(signs > 0, upper[rows_active], lower[rows_active])
+                rows = np.vstack([block.A_eq, C[rows_active]]) if n_eq else C[rows_active]
+                rhs = np.concatenate([block.b_eq, bound]) if n_eq else bound
+            else:
+                rows, rhs = block.A_eq, block.b_eq
             try:
-                solution = self._kkt_solve(H, rows, g, np.concatenate([block.b_eq, bound]))
+                solution = self._kkt_solve(H, rows, g, rhs)
             except np.linalg.LinAlgError:
                 return None
-            if not np.all(np.isfinite(solution)):
+            if not np.isfinite(solution).all():
                 return None
             x = solution[:n]
             if active:
@@ -314,9 +551,9 @@ class FastQP:
                 if multipliers[worst] < -1e-9 * max(1.0, float(np.abs(multipliers).max())):
                     del active[worst], side[worst]
                     continue
-            values = block.C @ x
-            over = values - block.upper - block.slack
-            under = block.lower - block.slack - values
+            values = C @ x
+            over = values - high
+            under = low - values
             violation = np.maximum(over, under)
             row = int(np.argmax(violation))
             if violation[row] <= 0:
@@ -327,7 +564,49 @@ class FastQP:
             side.append(1.0 if over[row] > under[row] else -1.0)
         return None
 
+    def _warm_solve(self, block: QPBlock, H: np.ndarray, g: np.ndarray) -> np.ndarray | None:
+        """The KKT solve of the previous optimal active set, kept when every KKT condition
+        holds (multipliers of the right sign, no inequality violated), else None.
+
+        The first step of :meth:`_active_set_search` from that set, with its KKT matrix
+        kept between solves (only H and g change): the common case of a re-solve.
+        """
+        n, n_eq = H.shape[0], block.A_eq.shape[0]
+        if block.warm is None or block.warm[0] is not block.active:
+            active = block.active
+            bound = np.where(block.side > 0, block.upper[active], block.lower[active])
+            rows = np.vstack([block.A_eq, block.C[active]])
+            m = rows.shape[0]
+            kkt = np.zeros((n + m, n + m))
+            kkt[:n, n:] = rows.T
+            kkt[n:, :n] = rows
+            block.warm = (active, kkt, np.concatenate([np.zeros(n), block.b_eq, bound]), m)
+        _, kkt, rhs, m = block.warm
+        if m == 0:
+            _, x, info = _posv(H, -g)
+        else:
+            kkt[:n, :n] = H
+            rhs[:n] = -g
+            _, _, solution, info = _gesv(kkt, rhs)
+            x = solution[:n]
+            if info == 0 and block.active.size:
+                multipliers = solution[n + n_eq :] * block.side
+                if multipliers.min() < -1e-9 * max(1.0, float(np.abs(multipliers).max())):
+                    return None
+        if info != 0:
+            return None
+        values = block.C @ x
+        # NaN fails both comparisons, so a non-finite solution is never kept
+        if not ((values <= block.high) & (values >= block.low)).all():
+            return None
+        return x
+
     def _solve_inequality_block(self, index: int, block: QPBlock, H: np.ndarray, g: np.ndarray) -> np.ndarray:
+        if self.active_set_steps and block.active is not None:
+            x = self._warm_solve(block, H, g)
+            if x is not None:
+                self.active_set_hits += 1
+                return x
         if self.active_set_steps:
             # From the previous optimal active set, or on a first solve from none: small
             # blocks with few active rows are solved exactly in a few KKT steps, also
@@ -393,17 +672,27 @@ class FastQP:
 
         Differentiates the KKT system of the equalities and the inequalities
         active at the last solve (held as equalities): with ``z`` the adjoint,
-        ``K z = [dL/dp; 0]``, ``dL/dw_k = -2 (L_k z)^T (L_k p - r_k)``.
-        ``p`` must be the last solution for these ``weights``.
+        ``K z = [dL/dp; 0]``, ``dL/dw_k = -2 (L_k z)^T (L_k p - r_k)``. On an
+        equality-only block the adjoint is ``Z (Z^T H Z)^-1 Z^T dL/dp`` through
+        the null space factorised once. ``p`` must be the last solution for these ``weights``.
         """
         weights = self._check(weights)
         loss_gradient = np.asarray(loss_gradient, dtype=float)
-        row_weights = weights[self.row_basis]
         adjoint = np.zeros(self.n_params)
-        for block in self.blocks:
-            H, _ = self._block_system(block, row_weights)
+        padded = np.append(weights, 0.0)
+        last = self._last
+        systems = last[1] if last is not None and np.array_equal(last[0], weights) else None
+        for slot, group in enumerate(self._groups):
+            if not group.rank:
+                continue
+            hessian = systems[slot] if systems is not None else group.reduced_system(padded)[0]
+            projected = np.swapaxes(group.null, 1, 2) @ loss_gradient[group.columns][..., None]
+            adjoint[group.columns] = (group.null @ np.linalg.solve(2.0 * hessian, projected))[..., 0]
+        for slot, index in enumerate(self._inequality_blocks, start=len(self._groups)):
+            block = self.blocks[index]
+            H = systems[slot] if systems is not None else self._block_hessian(block, weights)[0]
             rows = block.A_eq
-            if block.has_inequalities and block.active is not None and block.active.size:
+            if block.active is not None and block.active.size:
                 rows = np.vstack([rows, block.C[block.active]])
             n, m = H.shape[0], rows.shape[0]
             kkt = np.zeros((n + m, n + m))
@@ -411,6 +700,10 @@ class FastQP:
             kkt[:n, n:] = rows.T
             kkt[n:, :n] = rows
             rhs = np.concatenate([loss_gradient[block.columns], np.zeros(m)])
-            adjoint[block.columns] = np.linalg.lstsq(kkt, rhs, rcond=None)[0][:n]
+            _, _, solution, info = _gesv(kkt, rhs)
+            if info != 0 or not np.isfinite(solution).all():
+                # degenerate active rows (linearly dependent): the least-squares adjoint
+                solution = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
+            adjoint[block.columns] = solution[:n]
         residual = self.M @ p - self.r
         return -2.0 * np.bincount(self.row_basis, (self.M @ adjoint) * residual, minlength=self.n_bases)
