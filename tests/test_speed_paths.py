@@ -1,7 +1,9 @@
 """The fast learning paths of issue 14 give what the slow ones gave, and memory stays linear in T.
 
 - the IOC learners reach the weights they reached before the fast paths (recorded with
-  commit d839a08 on the built-in lateral raise, ``tests/data/learned_weights_d839a08.json``);
+  the code before them, ``tests/data/learned_weights_before_fast_paths.json``, on three
+  therapist demonstrations of the built-in lateral raise stored beside it, so a change of
+  the synthetic generator cannot take the comparison away);
 - the null-space solve of equality-only blocks handles redundant and conflicting equalities;
 - the cut LP built once in HiGHS has the optimum of the same LP rebuilt in CVXPY;
 - the FFT Savitzky-Golay path agrees with ``scipy.signal.savgol_filter``;
@@ -28,23 +30,27 @@ from psmkit.smoothing import DIRECT_WINDOW, _savgol, derivatives
 from psmkit_plugins.learners_ioc import _CutLP
 from psmkit_plugins.psm import FastQP
 
-RECORDED = json.loads((Path(__file__).parent / "data" / "learned_weights_d839a08.json").read_text())
+DATA = Path(__file__).parent / "data"
+RECORDED = json.loads((DATA / "learned_weights_before_fast_paths.json").read_text())
 
 
 @pytest.fixture(scope="module")
 def lateral_raise():
     registry = psmkit.load_registry()
-    demos = psmkit.training_set(psmkit.load_dataset("synthetic", exercise=RECORDED["exercise"], registry=registry))
+    demos = psmkit.training_set(
+        psmkit.load_dataset("files", path=str(DATA / "lateral_raise_therapist"), signals=["trunk_tilt"], registry=registry)
+    )
     trained = psmkit.train(demos, learner=None, evaluator=None, registry=registry)
     objectives = [registry.create("objective", o["name"], desired=o["desired"]) for o in psmkit.DEFAULTS["objectives"]]
 
     def fresh():
         problem = trained.model.use_objectives(objectives, demos)
-        if not np.allclose(problem.expert_values, RECORDED["expert_values"], rtol=1e-9, atol=0):
-            pytest.skip(
-                "the built-in lateral raise (or the default objectives) changed since the weights were "
-                "recorded; the comparison needs the data they were learned from"
-            )
+        # a deliberate change of the default objectives or their quadrature changes these
+        # values; then record the weights again with the code before the change
+        np.testing.assert_allclose(
+            problem.expert_values, RECORDED["expert_values"], rtol=1e-9, atol=0,
+            err_msg="the default objectives changed since the weights were recorded; record them again",
+        )
         return problem
 
     return registry, fresh
