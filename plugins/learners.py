@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from psmkit.errors import ConfigError
+from psmkit.errors import ConfigError, DemonstrationError
 from psmkit.interfaces import (
     LearnedWeights,
     WeightLearner,
@@ -69,6 +69,13 @@ class ConsistencyLearner(WeightLearner):
     def learn(self, problem: WeightLearningProblem) -> LearnedWeights:
         check_learner_support(self, problem)
         spread = self.spread(np.asarray(problem.leave_one_out_values()), problem.groups)
+        if not np.all(np.isfinite(spread)) or not np.max(spread, initial=0.0) > 0.0:
+            # copies of one recording: no spread between repetitions to weigh the bases by
+            raise DemonstrationError(
+                "consistency: the training demonstrations do not differ from each other in any basis "
+                "(the same recording several times?); it weighs each basis by how much repetitions "
+                "differ, so train on different repetitions, or use learner=uniform"
+            )
         return LearnedWeights(
             _normalised(spread), tuple(problem.basis_names), self.name,
             record=[{"iteration": 0, "median_spread": float(np.median(spread)), "shrinkage": self.shrinkage}],

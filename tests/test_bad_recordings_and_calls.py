@@ -126,22 +126,20 @@ def test_dtw_grades_single_joint_demonstrations():
     np.testing.assert_allclose(scores[3].curves["total"].values, scores[3].curves["shoulder_abduction"].values)
 
 
-# ---------------------------------------------------------------- items 2 and 3: not fixed here
+# ---------------------------------------------------------------- items 2 and 3
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 16 item 2, psm/learner plugins: identical training demonstrations give all-NaN "
-    "weights instead of a psmkit error or finite weights",
-)
-def test_identical_training_demonstrations_give_finite_weights_or_a_psmkit_error():
+@pytest.mark.parametrize("learner", ["consistency", "uniform", "reference", "cutting_plane", "trajectory_matching"])
+def test_identical_training_demonstrations_give_finite_weights_or_a_psmkit_error(learner):
     demo = minimum_jerk_demo(0)
     copies = [demo.with_(name=f"copy_{i}") for i in range(3)]
     try:
-        trained = psmkit.train(copies)
-    except psmkit.PsmkitError:
+        trained = psmkit.train(copies, learner=learner)
+    except psmkit.PsmkitError as error:
+        assert learner == "consistency" and "do not differ from each other" in str(error)
         return
-    assert np.all(np.isfinite(trained.weights.weights))
+    assert np.all(np.isfinite(trained.weights.weights)) and np.all(trained.weights.weights >= 0)
+    assert np.isfinite(psmkit.evaluate(trained, [demo.with_(label="correct")])[0].penalty)
 
 
 def test_the_default_evaluator_refuses_other_joint_names(trained):
