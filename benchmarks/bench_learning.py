@@ -528,6 +528,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--s", type=int, nargs="*", default=list(GROWTH_S), help="growth: cut-point counts")
     parser.add_argument("--json", type=Path, help="write every figure to this JSON file")
     parser.add_argument("--markdown", action="store_true", help="print the docs tables")
+    parser.add_argument("--write-docs", action="store_true", help="write the tables measured into their blocks in docs/")
     parser.add_argument("--reproduction", action="store_true", help="also reproduce held-out demonstrations (printed)")
     parser.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -569,7 +570,32 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     print(markdown(results) if args.markdown else json.dumps(results, indent=1))
+    if args.write_docs:
+        write_docs(results)
     return 0
+
+
+#: The page of each section's generated block (benchmarks/docs_blocks.py).
+DOCS_PAGES = {
+    "learners": "docs/evaluation.md",
+    "inner": "docs/evaluation.md",
+    "grading": "docs/evaluation.md",
+    "growth": "docs/psm.md",
+    "training": "docs/psm.md",
+}
+
+
+def write_docs(results: dict) -> None:
+    """Write each measured section's table into its generated block of the docs."""
+    from docs_blocks import write_block
+
+    for section in SECTIONS:
+        if results.get(section):
+            single = {key: value for key, value in results.items() if key not in SECTIONS or key == section}
+            lines = markdown(single).splitlines()
+            table = "\n".join(lines[next(i for i, line in enumerate(lines) if line.startswith("|")) :])  # the page has the prose
+            changed = write_block(DOCS_PAGES[section], "benchmarks/bench_learning.py", section, table)
+            print(f"{DOCS_PAGES[section]}: {section} {'updated' if changed else 'unchanged'}", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -202,7 +202,10 @@ def _cell(result: dict, protocol: str, worst: bool = False) -> float:
     return entry["min"] if worst else entry["mean"]
 
 
-def report(results: dict, exercises: Sequence[str], markdown: bool) -> None:
+def report(results: dict, exercises: Sequence[str], markdown: bool) -> str:
+    """The tables as text (Markdown with ``markdown``)."""
+    out: list[str] = []
+    print = out.append  # noqa: A001 - the report was written as prints
     table, groups = results["table"], results["groups"]
     protocols = [p for p in PROTOCOLS if any(p in table[r].get(e, {}) for r in table for e in exercises)]
     if markdown:
@@ -224,7 +227,7 @@ def report(results: dict, exercises: Sequence[str], markdown: bool) -> None:
             print(f"| {row.strip()} | " + " | ".join(cells) + f" | {mean} |")
         else:
             print(f"{row:44s} " + "  ".join(f"{c:>24s}" for c in cells) + f"   {mean}")
-    print()
+    print("")
     print("Each group of the default alone, AUROC across people (mean over therapists):")
     if markdown:
         print("| group | " + " | ".join(exercises) + " | mean |")
@@ -235,13 +238,25 @@ def report(results: dict, exercises: Sequence[str], markdown: bool) -> None:
             print(f"| {group} | " + " | ".join(f"{v:.2f}" for v in values) + f" | {np.nanmean(values):.2f} |")
         else:
             print(f"  {group:22s} " + " ".join(f"{v:6.2f}" for v in values) + f"   {np.nanmean(values):.2f}")
-    print()
+    print("")
     refused = results["refused"]
     print("Training sets refused: " + (", ".join(f"{row}: {len(v)}" for row, v in refused.items()) or "none"))
     for row, reasons in refused.items():
         for reason in reasons[:3]:
             print(f"  {row}: {reason}")
     print("Median times [s]: " + ", ".join(f"{k} {v:.4f}" for k, v in sorted(results["times"].items()) if "(default)" in k or k.startswith(BASELINES)))
+    return "\n".join(out)
+
+
+def _write_docs(block: str, markdown: str) -> None:
+    """The first table of the report into block ``block`` of docs/evaluation.md."""
+    from docs_blocks import write_block
+
+    lines = markdown.splitlines()
+    first = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    table = lines[first : next((i for i in range(first, len(lines)) if not lines[i].startswith("|")), len(lines))]
+    changed = write_block("docs/evaluation.md", "benchmarks/real_sample_grading.py", block, "\n".join(table))
+    print(f"docs/evaluation.md: {block} {'updated' if changed else 'unchanged'}", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -250,6 +265,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--movements", nargs="+", default=["m07", "m08", "m09", "m10"])
     parser.add_argument("--builtin", action="store_true", help="grade the built-in set's several people")
     parser.add_argument("--markdown", action="store_true", help="print Markdown tables (docs/evaluation.md)")
+    parser.add_argument("--write-docs", action="store_true", help="write the main table into its block of docs/evaluation.md")
     args = parser.parse_args(argv)
     if args.root is None and not args.builtin:
         parser.error("give the UI-PRMD folder, or --builtin")
@@ -260,12 +276,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.builtin:
         sets = builtin_sets(registry)
         print("Built-in set:")
-        report(measure(sets, registry), list(sets), args.markdown)
+        measured = measure(sets, registry)
+        print(report(measured, list(sets), args.markdown))
         print()
+        if args.write_docs:
+            _write_docs("builtin", report(measured, list(sets), True))
     if args.root is not None:
         sets = real_sets(args.root, args.movements, registry)
         print("UI-PRMD recordings:")
-        report(measure(sets, registry), list(sets), args.markdown)
+        measured = measure(sets, registry)
+        print(report(measured, list(sets), args.markdown))
+        if args.write_docs:
+            _write_docs("uiprmd", report(measured, list(sets), True))
     print(f"total {time.perf_counter() - began:.0f} s", file=sys.stderr)
     return 0
 
