@@ -30,9 +30,24 @@ KNOWN_FAILURES: dict[str, str] = {
 }
 
 
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+#: Plugins whose contracts do not apply to the built-in raises, by the test that checks
+#: them on demonstrations they apply to instead (their cases there would only say "n/a").
+CHECKED_ELSEWHERE: dict[str, str] = {"objective:elevation_hold": "test_rotation_contracts"}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    kept, deselected = [], []
     for item in items:
         callspec = getattr(item, "callspec", None)
         bound = callspec.params.get("psmkit_contract") if callspec is not None else None
         if bound is not None and bound.case.id in KNOWN_FAILURES:
             item.add_marker(pytest.mark.xfail(strict=True, reason=KNOWN_FAILURES[bound.case.id]))
+        plugin = f"{bound.case.kind}:{bound.case.name}" if bound is not None else None
+        elsewhere = CHECKED_ELSEWHERE.get(plugin) if plugin else None
+        if elsewhere is not None and getattr(item, "originalname", None) == "test_builtin_contracts":
+            deselected.append(item)
+        else:
+            kept.append(item)
+    if deselected:
+        config.hook.pytest_deselected(items=deselected)
+        items[:] = kept

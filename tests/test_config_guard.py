@@ -83,16 +83,17 @@ def test_the_command_line_is_guarded(tmp_path, capsys, override, expected):
     assert not (tmp_path / "run").exists()
 
 
-def test_what_hydra_itself_composes_is_allowed():
+@pytest.mark.parametrize(
+    "overrides", [[], ["hydra/launcher=joblib"], ["hydra/launcher=slurm"], ["hydra/job_logging=disabled"]], ids=str
+)
+def test_what_hydra_itself_composes_is_allowed(overrides):
+    # the slurm launcher's plugin (hydra-submitit-launcher) is in the test extra, so its
+    # shipped config is composed here too
     from hydra import compose, initialize_config_module
 
     with initialize_config_module(config_module="psmkit_conf", version_base="1.3"):
-        for overrides in ([], ["hydra/launcher=joblib"], ["hydra/launcher=slurm"], ["hydra/job_logging=disabled"]):
-            try:
-                config = compose("config", overrides=overrides, return_hydra_config=True)
-            except Exception as error:  # a launcher plugin that is not installed
-                pytest.skip(f"{overrides}: {error}")
-            assert unsafe_entries(OmegaConf.to_container(config, resolve=False)) == [], overrides
+        config = compose("config", overrides=overrides, return_hydra_config=True)
+    assert unsafe_entries(OmegaConf.to_container(config, resolve=False)) == [], overrides
 
 
 def test_interpolations_that_build_nodes_are_refused_under_hydra():

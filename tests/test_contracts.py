@@ -12,6 +12,7 @@ import re
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,11 +28,46 @@ from psmkit.testing import (
     ContractSuite,
     FakeWeightProblem,
     adaptive_integral,
+    Reference,
     contract_tests,
     raise_motion,
 )
+from psmkit.kinematics import ARM_JOINTS
 
 test_builtin_contracts = contract_tests(autoload=False)
+
+
+def _rotation_demonstrations() -> str:
+    """A folder of shoulder rotations with the arm held abducted (therapist/, correct/, erroneous/).
+
+    The built-in set has raises only, where ``elevation_hold`` (a family of rotation
+    exercises) gives no bases; its contracts run on these instead. Written once per session.
+    """
+    import tempfile
+
+    from psmkit_plugins.dataset_files import write_npz
+
+    root = Path(tempfile.mkdtemp(prefix="psmkit_rotation_"))
+    rng = np.random.default_rng(0)
+    for label, reach, held, count in (("therapist", 1.2, 1.5, 3), ("correct", 1.15, 1.45, 2), ("erroneous", 0.7, 1.0, 2)):
+        for index in range(count):
+            ramp = raise_motion(reach * (1 + 0.03 * index), low=-0.3, others=(0.0, 0.0, 0.0), seed=index)[:, 0]
+            T = ramp.size
+            q = np.column_stack([
+                np.full(T, held) + 0.01 * rng.standard_normal(T),   # abduction held (the elevation)
+                np.full(T, 0.1),                                     # flexion
+                ramp,                                                # internal rotation: the main motion
+                np.full(T, 1.5),                                     # elbow bent 90 degrees
+            ])
+            write_npz(root / label / f"rep{index + 1:02d}.npz", np.arange(T) / 100.0, q, ARM_JOINTS)
+    return str(root)
+
+
+test_rotation_contracts = contract_tests(
+    only=["objective:elevation_hold"],
+    autoload=False,
+    reference=Reference(dataset={"name": "files", "path": _rotation_demonstrations()}),
+)
 
 
 @pytest.fixture
