@@ -20,6 +20,7 @@ from fixtures import install_distribution
 
 import psmkit
 from psmkit.cli import main
+from psmkit.kinematics import ARM_JOINTS
 from psmkit.registry import AUTOLOAD_ENV, BLOCK_ENV
 from psmkit.testing import (
     CONTRACTS,
@@ -27,12 +28,11 @@ from psmkit.testing import (
     Case,
     ContractSuite,
     FakeWeightProblem,
-    adaptive_integral,
     Reference,
+    adaptive_integral,
     contract_tests,
     raise_motion,
 )
-from psmkit.kinematics import ARM_JOINTS
 
 test_builtin_contracts = contract_tests(autoload=False)
 
