@@ -97,6 +97,8 @@ ROBOTS: dict[str, dict[str, Any]] = {
         "urdf": "arm4.urdf",
         "joint_map": {joint: joint for joint in _ARM},
         "acceleration_limit": 10.0,
+        "payload_kg": 0.5,  # the published payload, at the hand
+        "payload_frame": None,
     },
     "ur5": {
         "name": "ur5",
@@ -109,6 +111,8 @@ ROBOTS: dict[str, dict[str, Any]] = {
             "elbow_flexion": "wrist_1_joint",
         },
         "acceleration_limit": 10.0,
+        "payload_kg": 0.0,
+        "payload_frame": None,
     },
     "panda": {
         "name": "panda",
@@ -122,11 +126,16 @@ ROBOTS: dict[str, dict[str, Any]] = {
             "elbow_flexion": {"joint": "panda_joint4", "sign": -1},
         },
         "acceleration_limit": 10.0,
+        "payload_kg": 0.0,
+        "payload_frame": None,
     },
 }
 
 _SOURCES = ("psmkit", "example_robot_data", "urdf")
-_KEYS = {"name", "source", "urdf", "model", "joint_map", "acceleration_limit", "locked", "position_limits"}
+_KEYS = {
+    "name", "source", "urdf", "model", "joint_map", "acceleration_limit", "locked", "position_limits",
+    "payload_kg", "payload_frame",
+}
 
 
 class RobotModelError(ConfigError):
@@ -351,6 +360,7 @@ class RobotModel:
             reference[full.joints[full.getJointId(joint)].idx_q] = value
         lock_ids = [full.getJointId(j) for j in robot_joints if j not in targets]
         self.model = pin.buildReducedModel(full, lock_ids, reference) if lock_ids else full
+        self.payload_kg, self.payload_frame = self._add_payload(description)
         self.data = self.model.createData()
         reduced_ids = [self.model.getJointId(t) for t in targets]
         self._index = np.array([self.model.joints[i].idx_q for i in reduced_ids])
@@ -378,6 +388,27 @@ class RobotModel:
         self._reference = pin.neutral(self.model)
 
     # -- construction helpers ---------------------------------------------------------
+
+    def _add_payload(self, description: Mapping[str, Any]) -> tuple[float, str | None]:
+        """Add ``payload_kg`` as a point mass at ``payload_frame`` (default: the last link); return both."""
+        value = description.get("payload_kg") or 0.0
+        try:
+            mass = float(value)
+        except (TypeError, ValueError):
+            raise RobotModelError(f"robot {self.name!r}: payload_kg must be a number of kg, got {value!r}") from None
+        if not np.isfinite(mass) or mass < 0:
+            raise RobotModelError(f"robot {self.name!r}: payload_kg must be finite and >= 0, got {value!r}")
+        bodies = [f.name for f in self.model.frames if f.type == pin.FrameType.BODY]
+        name = description.get("payload_frame") or bodies[-1]  # the URDF's last link: the hand or flange
+        if mass == 0.0:
+            return 0.0, None
+        if not self.model.existFrame(str(name)):
+            raise RobotModelError(f"robot {self.name!r}: payload_frame {name!r} is not a link of {self.urdf_path.name}; its links are {bodies}")
+        frame = self.model.frames[self.model.getFrameId(str(name))]
+        # a point mass at the frame's origin, in the frame of the joint that carries it
+        point = pin.Inertia(mass, np.asarray(frame.placement.translation, dtype=float), np.zeros((3, 3)))
+        self.model.inertias[frame.parentJoint] = self.model.inertias[frame.parentJoint] + point
+        return mass, str(name)
     def _locked_values(self, full: Any, driven: set[str], configured: Mapping[str, Any]) -> dict[str, float]:
         names = [str(n) for n in list(full.names)[1:]]
         for joint in configured:

@@ -50,10 +50,20 @@ def test_arm4_follows_the_arm_joint_convention(arm4):
     assert np.linalg.norm(data.oMf[hand].translation) == pytest.approx(0.56)
 
 
+#: The 7-axis arm's published ranges [deg] by axis; its chain from the shoulder runs through
+#: axes 1, 2, 7, 3 (then 4, the wrist).
+PUBLIC_RANGES_DEG = {1: (-168.5, 168.5), 2: (-143.5, 43.5), 7: (-168.5, 168.5), 3: (-123.5, 80.0), 4: (-290.0, 290.0)}
+#: arm4's joints: (axis, sign) with q_arm4 = sign * q_axis (mirrored so flexion is positive).
+ARM4_AXES = {"shoulder_abduction": (1, 1), "shoulder_flexion": (2, -1), "shoulder_int_rotation": (7, 1), "elbow_flexion": (3, -1)}
+
+
 def test_arm4_limits_are_the_public_figures(arm4):
     assert arm4.joint_names == ARM_JOINTS
-    np.testing.assert_allclose(np.degrees(arm4.lower), [-168.5, -43.5, -123.5, -290.0], atol=1e-4)
-    np.testing.assert_allclose(np.degrees(arm4.upper), [168.5, 143.5, 80.0, 290.0], atol=1e-4)
+    for k, joint in enumerate(ARM_JOINTS):
+        axis, sign = ARM4_AXES[joint]
+        low, high = sorted(sign * np.array(PUBLIC_RANGES_DEG[axis]))
+        assert np.degrees([arm4.lower[k], arm4.upper[k]]) == pytest.approx([low, high], abs=1e-4), joint
+    assert np.degrees(arm4.upper[3]) == pytest.approx(123.5, abs=1e-4)  # the elbow bends 123.5 deg, not 290
     np.testing.assert_allclose(np.degrees(arm4.velocity_limit), 180.0, atol=1e-4)
     np.testing.assert_allclose(arm4.acceleration_limit, 10.0)
     assert np.all((arm4.torque_limit > 1) & (arm4.torque_limit < 50))
@@ -136,7 +146,7 @@ def test_any_urdf_by_path(tmp_path):
 
 def test_joint_order_follows_the_demonstration():
     robot = load_robot("arm4", ["elbow_flexion", "shoulder_flexion", "shoulder_abduction", "shoulder_int_rotation"])
-    assert robot.upper[0] == pytest.approx(np.radians(290))
+    assert robot.upper[0] == pytest.approx(np.radians(123.5))  # the elbow first
     q = np.array([0.5, 0.2, 1.0, 0.1])
     reference = load_robot("arm4")
     np.testing.assert_allclose(robot.inverse_dynamics(q, q, q), reference.inverse_dynamics(q[[2, 1, 3, 0]], q[[2, 1, 3, 0]], q[[2, 1, 3, 0]])[[3, 1, 0, 2]])
@@ -175,3 +185,21 @@ def test_a_demonstration_outside_the_range_is_refused():
         narrow.check_demonstrations(demos)
     wide = load_robot({"name": "arm4", "position_limits": {"shoulder_flexion": [-3, 3]}})
     assert wide.upper[1] == pytest.approx(np.radians(143.5))  # narrows only
+
+
+def test_a_payload_is_a_point_mass_at_the_hand():
+    bare = load_robot({"name": "arm4", "payload_kg": 0.0})
+    loaded = load_robot("arm4")  # the published 0.5 kg
+    heavier = load_robot({"name": "arm4", "payload_kg": 2.0})
+    assert (bare.payload_kg, loaded.payload_kg, loaded.payload_frame) == (0.0, 0.5, "hand")
+    # arm straight out sideways (abduction 90 deg): the payload hangs 0.56 m from the shoulder
+    q = np.array([np.pi / 2, 0.0, 0.0, 0.0])
+    g = 9.81
+    extra = heavier.gravity(q)[0] - bare.gravity(q)[0]
+    assert abs(extra) == pytest.approx(2.0 * g * 0.56, rel=1e-9)
+    assert abs(loaded.gravity(q)[0] - bare.gravity(q)[0]) == pytest.approx(0.5 * g * 0.56, rel=1e-9)
+    assert np.all(np.linalg.eigvalsh(heavier.mass_matrix(q)) >= np.linalg.eigvalsh(bare.mass_matrix(q)) - 1e-12)
+    with pytest.raises(RobotModelError, match="payload_kg must be finite and >= 0"):
+        load_robot({"name": "arm4", "payload_kg": -1})
+    with pytest.raises(RobotModelError, match="payload_frame 'nope' is not a link"):
+        load_robot({"name": "arm4", "payload_kg": 1.0, "payload_frame": "nope"})

@@ -13,3 +13,7 @@ joint_map:
   elbow_flexion: elbow_flexion
 # [rad/s^2], for every joint or by joint name; URDF carries no acceleration limits.
 acceleration_limit: 10.0
+# a held object [kg], as a point mass at payload_frame (null: the URDF's last link, the hand);
+# 0.5 kg is the arm's published payload
+payload_kg: 0.5
+payload_frame: null

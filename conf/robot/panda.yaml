@@ -12,3 +12,7 @@ joint_map:
   # The Panda's elbow bends the other way: its range is [-3.07, -0.07] rad.
   elbow_flexion: {joint: panda_joint4, sign: -1}
 acceleration_limit: 10.0
+# a held object [kg], as a point mass at payload_frame (null: the URDF's last link);
+# 0: nothing held
+payload_kg: 0.0
+payload_frame: null

@@ -11,3 +11,7 @@ joint_map:
   shoulder_int_rotation: elbow_joint
   elbow_flexion: wrist_1_joint
 acceleration_limit: 10.0
+# a held object [kg], as a point mass at payload_frame (null: the URDF's last link);
+# 0: nothing held
+payload_kg: 0.0
+payload_frame: null

@@ -19,13 +19,20 @@
     shoulder_int_rotation  about -z (upper-arm long axis, shoulder -> elbow; + = internal)
     elbow_flexion          about -y at the elbow (0 = straight)
 
-  Public figures used:
-    ranges: axis 1 +-168.5 deg; axis 2 -143.5..+43.5 deg (used mirrored as
-            -43.5..+143.5 deg, the flexion axis here points the other way, so
-            that forward flexion is positive); axis 3 -123.5..+80 deg; axis 4
-            +-290 deg
+  Public figures used (the 7-axis arm's chain runs through axes 1, 2, 7, 3, 4
+  from the shoulder: axis 7 turns the upper arm about its long axis, axis 3
+  bends the elbow, axis 4 turns the wrist):
+    ranges: shoulder_abduction = axis 1, +-168.5 deg;
+            shoulder_flexion = axis 2, -143.5..+43.5 deg, used mirrored as
+              -43.5..+143.5 deg (the flexion axis here points the other way,
+              so that forward flexion is positive);
+            shoulder_int_rotation = axis 7, +-168.5 deg;
+            elbow_flexion = axis 3, -123.5..+80 deg, used mirrored as
+              -80..+123.5 deg (flexion positive);
+            axis 4 (+-290 deg, the wrist) is not one of the four joints
     speeds: 180 deg/s = 3.1416 rad/s on every joint
-    payload 0.5 kg (carried as a point-like mass at the hand); reach 0.56 m
+    payload 0.5 kg: not in this file; the robot config adds it as a point
+            mass at the hand (conf/robot/arm4.yaml, payload_kg); reach 0.56 m
             (upper arm 0.30 m + forearm and hand 0.26 m)
 
   NOT published, chosen as plausible for a light arm; every one of them is in
@@ -33,7 +40,7 @@
     shoulder housings 0.40 kg and 0.40 kg at the shoulder
     upper arm 1.20 kg, centre of mass 0.14 m from the shoulder, rod-like inertia
     forearm 0.80 kg, centre of mass 0.11 m from the elbow, rod-like inertia
-    hand with payload 0.70 kg at 0.26 m from the elbow
+    hand 0.20 kg at 0.26 m from the elbow (the payload comes on top)
     torque limits 20, 20, 8, 8 N m
   URDF carries no acceleration limits: they come from the robot config
   (conf/robot/arm4.yaml).
@@ -76,7 +83,7 @@
     <child link="upper_arm"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 -1"/>
-    <limit lower="-2.155482" upper="1.396263" velocity="3.141593" effort="8.0"/>
+    <limit lower="-2.940880" upper="2.940880" velocity="3.141593" effort="8.0"/>
   </joint>
   <!-- upper arm: rod of 0.30 m, radius 0.04 m; centre of mass 0.14 m below the shoulder -->
   <link name="upper_arm">
@@ -92,7 +99,7 @@
     <child link="forearm"/>
     <origin xyz="0 0 -0.30" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-5.061455" upper="5.061455" velocity="3.141593" effort="8.0"/>
+    <limit lower="-1.396263" upper="2.155482" velocity="3.141593" effort="8.0"/>
   </joint>
   <!-- forearm: rod of 0.24 m, radius 0.035 m; centre of mass 0.11 m from the elbow -->
   <link name="forearm">
@@ -108,12 +115,12 @@
     <child link="hand"/>
     <origin xyz="0 0 -0.26" rpy="0 0 0"/>
   </joint>
-  <!-- hand and payload (0.2 kg + 0.5 kg), nearly a point mass at the reach of 0.56 m -->
+  <!-- hand (0.2 kg), nearly a point mass at the reach of 0.56 m; a payload is added by the robot config -->
   <link name="hand">
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <mass value="0.70"/>
-      <inertia ixx="0.00020" ixy="0" ixz="0" iyy="0.00020" iyz="0" izz="0.00020"/>
+      <mass value="0.20"/>
+      <inertia ixx="0.00006" ixy="0" ixz="0" iyy="0.00006" iyz="0" izz="0.00006"/>
     </inertial>
   </link>
 </robot>
