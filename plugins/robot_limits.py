@@ -434,7 +434,8 @@ def limit_report(
     """Peak value of each joint and limit kind over a trajectory, as a fraction of the limit.
 
     Works for any trajectory (e.g. one reproduced without ``robot_limits``).
-    Torques are ``rnea(q, qd, qdd)`` at every sample. The position fraction is
+    Torques are ``rnea(q, qd, qdd)`` at every sample but the last, like the
+    accelerations (the last command is never applied). The position fraction is
     ``|q - middle| / half-width`` of the joint range (1 at either end).
 
     Parameters
@@ -460,9 +461,12 @@ def limit_report(
     if unknown:
         raise ConfigError(f"unknown limit kinds {sorted(unknown)}; known: {list(KINDS)}")
     q, qd, qdd = trajectory.q, trajectory.qd, trajectory.qdd
-    values: dict[str, np.ndarray] = {"velocity": qd, "acceleration": qdd}
+    # an acceleration (and its torque) is applied over the step after its sample: the last
+    # sample's is never applied, so it does not count (a rollout's holds its settled command)
+    applied = slice(0, max(len(trajectory.t) - 1, 1))
+    values: dict[str, np.ndarray] = {"velocity": qd, "acceleration": qdd[applied]}
     if "torque" in kinds:
-        values["torque"] = robot.inverse_dynamics(q, qd, qdd)
+        values["torque"] = robot.inverse_dynamics(q[applied], qd[applied], qdd[applied])
     peaks: dict[str, dict[str, dict[str, Any]]] = {}
     for j, joint in enumerate(robot.joint_names):
         peaks[joint] = {}
