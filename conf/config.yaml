@@ -10,7 +10,7 @@ defaults:
   - _self_
   - model: psm
   - objectives: table1
-  - learner: consistency
+  - learner: trajectory_matching
   - evaluator: psm_penalty
   - constraints: none
   - dataset: synthetic

@@ -46,13 +46,14 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
-from psmkit.errors import ConfigError, SolverError
+from psmkit.errors import ConfigError, DemonstrationError, SolverError
 from psmkit.interfaces import (
     LearnedWeights,
     WeightLearner,
     WeightLearningProblem,
     check_learner_support,
 )
+from psmkit.objectives import shrunk_spread
 from psmkit.solver_output import quiet_highs
 
 __all__ = ["ReferenceLearner", "CuttingPlaneLearner", "TrajectoryMatchingLearner", "register"]
@@ -111,6 +112,20 @@ def _scale(problem: WeightLearningProblem) -> np.ndarray:
     mean = np.asarray(problem.expert_values, dtype=float).mean(axis=0)
     floor = 1e-6 * max(float(np.max(mean)), 1e-12)
     return 1.0 / np.maximum(mean, floor)
+
+
+def _consistency_scale(problem: WeightLearningProblem, shrinkage: float = 0.5) -> np.ndarray:
+    """Per-basis scale (shape (K,), sum K): the inverse of each basis' leave-one-out spread over
+    the training demonstrations, shrunk towards its group's (the ``consistency`` learner's
+    weights), so a free weight per group keeps the within-group balance that learner finds."""
+    spread = shrunk_spread(np.asarray(problem.leave_one_out_values(), dtype=float), problem.groups, shrinkage)
+    if not np.all(np.isfinite(spread)) or not np.max(spread, initial=0.0) > 0.0:
+        raise DemonstrationError(
+            "trajectory_matching: the training demonstrations do not differ from each other in any basis "
+            "(the same recording several times?); use scale: expert_mean or learner=uniform"
+        )
+    weights = 1.0 / np.maximum(spread, 1e-9 * float(np.max(spread)))
+    return weights * (len(weights) / weights.sum())
 
 
 class ReferenceLearner(WeightLearner):
@@ -341,10 +356,24 @@ class TrajectoryMatchingLearner(WeightLearner):
         (zero weights would make the inner Hessian singular).
     tolerance : float
         L-BFGS-B's ``ftol`` and ``gtol``.
+    contexts : "reproduction" (default) or "expert"
+        Which inner problems are matched: each training demonstration reproduced as the robot
+        reproduces it (first pose at rest to last pose at rest, the model's reproduction
+        context), or from its own start state with a free end (the reference statement's inner
+        problem).
+    leave_one_out : bool, default True
+        With reproduction contexts, reproduce each training demonstration with the desired values
+        of the others, so the weights are chosen for repetitions the targets have not seen.
+    tie : "group" (default) or "basis"
+        One free weight per characteristic group (effort, kinetic energy, position, ...) on top of
+        the per-basis scale, or one per basis (55 free weights fitted to 3 demonstrations overfit).
+    scale : "consistency" (default) or "expert_mean"
+        The per-basis scale the free weights multiply: the consistency learner's weights, or
+        ``1 / mean_d J^e_b(d)``.
     """
 
     name = "trajectory_matching"
-    requires = frozenset({"parameters", "weight_gradient", "matching"})
+    requires = frozenset({"parameters", "weight_gradient", "matching", "reproduction", "leave_one_out"})
 
     def __init__(
         self,
@@ -352,9 +381,25 @@ class TrajectoryMatchingLearner(WeightLearner):
         max_iterations: int = 30,
         bound: float = 4.0,
         tolerance: float = 1e-6,
+        contexts: str = "reproduction",
+        leave_one_out: bool = True,
+        tie: str = "group",
+        scale: str = "consistency",
     ) -> None:
         if bound <= 0:
             raise ConfigError(f"trajectory_matching: bound must be positive, got {bound}")
+        for option, value, allowed in (
+            ("contexts", contexts, ("reproduction", "expert")), ("tie", tie, ("group", "basis")),
+            ("scale", scale, ("consistency", "expert_mean")),
+        ):
+            if value not in allowed:
+                raise ConfigError(f"trajectory_matching: {option} must be one of {allowed}, got {value!r}")
+        self.contexts, self.leave_one_out, self.tie, self.scale = contexts, bool(leave_one_out), tie, scale
+        # what the problem must offer depends on the options
+        needs = {"parameters", "weight_gradient", "matching"}
+        needs |= {"reproduction"} if contexts == "reproduction" else set()
+        needs |= {"leave_one_out"} if scale == "consistency" else set()
+        self.requires = frozenset(needs)
         self.characteristics = tuple(characteristics)
         self.max_iterations = int(max_iterations)
         self.bound = float(bound)
@@ -366,9 +411,22 @@ class TrajectoryMatchingLearner(WeightLearner):
             return self._learn(problem)
 
     def _learn(self, problem: WeightLearningProblem) -> LearnedWeights:
+        if self.contexts == "reproduction":
+            problem = problem.for_reproduction(self.leave_one_out)
         N = problem.n_demonstrations
         K = len(problem.basis_names)
-        scale = _scale(problem)
+        if self.scale == "consistency":
+            scale = _consistency_scale(problem)
+        else:
+            scale = _scale(problem)
+        # theta -> one log-weight per basis: tie[b, g] = 1 if basis b belongs to free weight g
+        if self.tie == "group":
+            names = sorted(set(problem.groups))
+            tie = np.zeros((K, len(names)))
+            tie[np.arange(K), [names.index(g) for g in problem.groups]] = 1.0
+        else:
+            tie = np.eye(K)
+        n_free = tie.shape[1]
         terms = [problem.matching_terms(d, self.characteristics) for d in range(N)]
         # Each characteristic is scaled by how far the training demonstrations lie from their mean.
         norms = {}
@@ -381,7 +439,7 @@ class TrajectoryMatchingLearner(WeightLearner):
             norms[characteristic] = max(float(np.mean(spread)), 1e-12)
 
         def weights_of(theta: np.ndarray) -> np.ndarray:
-            exp = np.exp(theta - theta.max())
+            exp = tie @ np.exp(theta - theta.max())
             return scale * exp / exp.mean()
 
         def loss(theta: np.ndarray) -> tuple[float, np.ndarray]:
@@ -395,14 +453,16 @@ class TrajectoryMatchingLearner(WeightLearner):
                     total += float(residual @ residual) / norms[characteristic] / N
                     dp += 2.0 * (L.T @ residual) / norms[characteristic] / N
                 gradient += problem.weight_gradient(weights, d, p, dp)
-            # Chain rule through w = s exp(theta) / mean(exp(theta)).
-            g_theta = weights * gradient - (weights / weights.sum()) * float(weights @ gradient)
+            # Chain rule through w_b = s_b e_b / mean(e), e_b = exp(theta_g(b)):
+            # dL/dtheta_g = sum over b in g of (w_b G_b - e_b / sum(e) (w . G)).
+            exp = tie @ np.exp(theta - theta.max())
+            g_theta = tie.T @ (weights * gradient - (exp / exp.sum()) * float(weights @ gradient))
             return total, g_theta
 
         record: list[dict[str, Any]] = []
         began = time.perf_counter()
         state: dict[str, float] = {}
-        first, _ = loss(np.zeros(K))
+        first, _ = loss(np.zeros(n_free))
         record.append({"iteration": 0, "loss": first, "inner_solves": N, "seconds": time.perf_counter() - began})
         log.info("trajectory_matching start: loss %.6g (uniform weights)", first)
         with progress("trajectory-matching IOC", self.max_iterations) as advance:
@@ -423,8 +483,8 @@ class TrajectoryMatchingLearner(WeightLearner):
                 advance(loss=entry["loss"])
 
             result = scipy.optimize.minimize(
-                tracked, np.zeros(K), jac=True, method="L-BFGS-B",
-                bounds=[(-self.bound, self.bound)] * K, callback=callback,
+                tracked, np.zeros(n_free), jac=True, method="L-BFGS-B",
+                bounds=[(-self.bound, self.bound)] * n_free, callback=callback,
                 options={"maxiter": self.max_iterations, "ftol": self.tolerance, "gtol": self.tolerance},
             )
         weights = weights_of(result.x)

@@ -16,6 +16,7 @@ instance.
 from __future__ import annotations
 
 import logging
+import os
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -147,10 +148,13 @@ def load_dataset(name: str | None = None, *, registry: Registry | None = None, *
         Dataset plugin (``synthetic``, ``files``, ``uiprmd``, ``c3d``, ...); default: the
         default config's dataset (``DEFAULTS["dataset"]["name"]``).
     **options
-        The dataset's options, as in its config file.
+        The dataset's options, as in its config file; a path may be given as ``str`` or
+        ``os.PathLike`` (``pathlib.Path``).
     """
     registry = registry or load_registry()
     name = name or DEFAULTS["dataset"]["name"]
+    # options are recorded with the models trained on the set (JSON): paths as strings
+    options = {k: os.fspath(v) if isinstance(v, os.PathLike) else v for k, v in options.items()}
     source = create_component(registry, "dataset", name, options)
     demos = source.load()
     # each reason once, in the log (the console and run.log of a command); one warning for the count
@@ -345,7 +349,7 @@ def train(
         Basis-objective families (default: the five of Table I, with expert desired values).
         Ignored by models without a characteristic space.
     learner : name, mapping or instance, optional
-        Weight learner (default ``consistency``); None keeps uniform weights.
+        Weight learner (default ``trajectory_matching``: inverse optimal control, the weights that reproduce the training demonstrations best); None keeps the expert-normalised weights.
     evaluator : name, mapping or instance, optional
         Default evaluator fitted on the same demonstrations; None for none.
     fallback_evaluator : bool, optional

@@ -86,8 +86,14 @@ def _train(
     table.add_row("joints", ", ".join(trained.joint_names))
     table.add_row("training demonstrations", str(len(training_set(demos))))
     if trained.weights is not None:
-        table.add_row("weights", f"{len(trained.weights.weights)} bases, learner {trained.weights.learner}")
+        state = "" if trained.weights.converged else " (not converged)"
+        table.add_row(
+            "reproduction weights", f"{len(trained.weights.weights)} bases, learner {trained.weights.learner}{state}"
+        )
     table.add_row("evaluator", trained.evaluator.name if trained.evaluator else "none")
+    grading = trained.evaluator.grading_weights() if trained.evaluator else None
+    if grading:
+        table.add_row("grading weights", grading)
     console.print(table)
     print(f"model saved to {_shown(path)}")
     # the model records its dataset settings, and evaluate grades those unless told otherwise

@@ -81,6 +81,7 @@ LEARNING_CAPABILITIES: dict[str, str] = {
     "parameters": "solve_params(): the optimal model parameters for given weights",
     "weight_gradient": "weight_gradient(): the exact derivative of a loss of the optimum with respect to the weights",
     "matching": "matching_terms(): how far the model's parameters are from each demonstration, as quadratics",
+    "reproduction": "for_reproduction(): the same problem with each demonstration reproduced from its first pose to its last",
 }
 
 
@@ -676,6 +677,11 @@ class Evaluator(_Named, ABC):
         """Score several demonstrations."""
         return [self.score(demo) for demo in demos]
 
+    def grading_weights(self) -> str | None:
+        """Where the weights this evaluator grades with come from, in a few words (shown by
+        ``psmkit train`` beside the model's own weights); None: it weighs no bases."""
+        return None
+
     def stream(
         self,
         *,
@@ -782,6 +788,12 @@ class WeightLearningProblem(ABC):
     ) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """``(characteristic, L, r)`` with ``||L p - r||^2`` how far parameters ``p`` are from demonstration d."""
         raise UnsupportedError(f"{type(self).__name__} offers no matching_terms")
+
+    def for_reproduction(self, leave_one_out: bool = False) -> WeightLearningProblem:
+        """The same problem with each demonstration's inner problem posed as the model reproduces it
+        (from its first pose to its last, at rest), with ``leave_one_out`` the desired values of
+        the other demonstrations."""
+        raise UnsupportedError(f"{type(self).__name__} offers no for_reproduction")
 
 
 class WeightLearner(_Named, ABC):

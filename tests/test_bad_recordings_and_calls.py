@@ -129,15 +129,25 @@ def test_dtw_grades_single_joint_demonstrations():
 # ---------------------------------------------------------------- items 2 and 3
 
 
-@pytest.mark.parametrize("learner", ["consistency", "uniform", "reference", "cutting_plane", "trajectory_matching"])
+#: Learners that weigh bases by how much repetitions differ, and so refuse copies of one recording.
+BY_SPREAD = ("consistency", "trajectory_matching")
+
+
+@pytest.mark.parametrize(
+    "learner",
+    ["consistency", "uniform", "reference", "cutting_plane", "trajectory_matching",
+     {"name": "trajectory_matching", "scale": "expert_mean"}],
+    ids=["consistency", "uniform", "reference", "cutting_plane", "trajectory_matching", "trajectory_matching-expert_mean"],
+)
 def test_identical_training_demonstrations_give_finite_weights_or_a_psmkit_error(learner):
     demo = minimum_jerk_demo(0)
     copies = [demo.with_(name=f"copy_{i}") for i in range(3)]
     try:
         trained = psmkit.train(copies, learner=learner)
     except psmkit.PsmkitError as error:
-        assert learner == "consistency" and "do not differ from each other" in str(error)
+        assert learner in BY_SPREAD and "do not differ from each other" in str(error)
         return
+    assert learner not in BY_SPREAD
     assert np.all(np.isfinite(trained.weights.weights)) and np.all(trained.weights.weights >= 0)
     assert np.isfinite(psmkit.evaluate(trained, [demo.with_(label="correct")])[0].penalty)
 

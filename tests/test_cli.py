@@ -222,7 +222,8 @@ def test_main_job_on_the_quick_preset_writes_every_table_and_figure(tmp_path, ca
     assert result["n_demonstrations"] == {"correct": 49, "erroneous": 42}
     assert 0.5 < result["auroc"] <= 1.0
     assert metrics["components"]["model"]["name"] == "psm"
-    assert metrics["components"]["learner"] == {"name": "consistency", "shrinkage": 0.5}
+    learner = metrics["components"]["learner"]
+    assert learner["name"] == "trajectory_matching" and learner["contexts"] == "reproduction"
     assert len(metrics["components"]["objectives"]) == 5
     reproduction = metrics["reproduction"]["lateral_raise"]
     assert set(reproduction["models"]) == {"psm", "dmp", "gmm"}

@@ -12,6 +12,7 @@ import yaml
 import psmkit
 from psmkit.errors import ConfigError
 from psmkit_plugins.learners import ConsistencyLearner
+from psmkit_plugins.psm.plan import PSMPlan
 
 CONF = Path(psmkit.__file__).resolve().parent.parent / "conf"
 
@@ -99,12 +100,56 @@ def test_cutting_plane_gap_decreases_to_tolerance(table1):
 
 
 def test_trajectory_matching_reduces_its_loss(table1):
+    """The reference configuration: a weight per basis, inner problems from each demonstration's
+    own start state with a free end, in-sample."""
     _, problem = table1
-    learned = psmkit.load_registry().create("learner", "trajectory_matching", max_iterations=15).learn(problem)
+    learned = psmkit.load_registry().create(
+        "learner", "trajectory_matching", max_iterations=15, contexts="expert", tie="basis", scale="expert_mean"
+    ).learn(problem)
     first, last = learned.record[0]["loss"], learned.record[-1]["loss"]
     assert last < 0.85 * first  # measured: 0.82 -> 0.62 in 15 iterations
     assert np.all(learned.weights > 0)
     assert learned.weights.sum() == pytest.approx(len(problem.basis_names))
+
+
+def test_trajectory_matching_default_ties_weights_per_group_in_reproduction_contexts(table1):
+    """Default: one free weight per group on the consistency scale, each training demonstration
+    reproduced from rest to rest with the others' desired values; the loss does not grow."""
+    _, problem = table1
+    registry = psmkit.load_registry()
+    learned = registry.create("learner", "trajectory_matching", max_iterations=15).learn(problem)
+    assert learned.record[-1]["loss"] <= learned.record[0]["loss"]
+    consistency = registry.create("learner", "consistency").learn(problem).weights
+    ratio = learned.weights / consistency
+    groups = np.array(problem.groups)
+    for group in set(problem.groups):  # tied: one multiplier per group
+        members = ratio[groups == group]
+        assert np.ptp(members) < 1e-9 * members.max()
+    assert learned.weights.sum() == pytest.approx(len(problem.basis_names))
+
+
+def test_reproduction_contexts_pose_each_demonstration_from_its_first_to_its_last_pose(table1):
+    _, problem = table1
+    reproduction = problem.for_reproduction(leave_one_out=True)
+    assert reproduction.for_reproduction(leave_one_out=True) is reproduction
+    p = reproduction.solve_params(np.ones(len(problem.basis_names)), 0)
+    demo = problem.demos[0]
+    bound, _, _ = reproduction._bound(0)
+    transform = problem.model.space.transform
+    assert bound.context.x_start == pytest.approx(float(transform.phase(demo.q_smooth[0])))
+    assert bound.context.x_goal == pytest.approx(float(transform.phase(demo.q_smooth[-1])))
+    plan = PSMPlan(bound, p, {})
+    assert plan.energy(bound.context.x_goal) == pytest.approx(0.0, abs=1e-6)  # ends at rest
+    # leave one out: demonstration 0's targets are the others' mean, not the training mean
+    view = reproduction.inner_model(0)
+    assert view is not problem.model and view.space._desired is not problem.model.space._desired
+
+
+def test_trajectory_matching_refuses_unknown_options():
+    registry = psmkit.load_registry()
+    for option, value in (("contexts", "future"), ("tie", "joint"), ("scale", "loud")):
+        with pytest.raises(ConfigError, match=option):
+            registry.create("learner", "trajectory_matching", **{option: value})
 
 
 def test_uniform_is_the_inverse_expert_mean(table1):

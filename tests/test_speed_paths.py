@@ -40,7 +40,10 @@ def lateral_raise():
     demos = psmkit.training_set(
         psmkit.load_dataset("files", path=str(DATA / "lateral_raise_therapist"), signals=["trunk_tilt"], registry=registry)
     )
-    trained = psmkit.train(demos, learner=None, evaluator=None, registry=registry)
+    # the timing targets of the recording (mean xdot^2 at equal phase): the comparison is of the
+    # learning paths, not of the targets
+    model = {"name": "psm", "timing_targets": "phase", "timing_blend": 0.0}
+    trained = psmkit.train(demos, model, learner=None, evaluator=None, registry=registry)
     objectives = [registry.create("objective", o["name"], desired=o["desired"]) for o in psmkit.DEFAULTS["objectives"]]
 
     def fresh():
@@ -77,7 +80,9 @@ def test_trajectory_matching_reaches_the_recorded_loss_and_weights(lateral_raise
     iterate moves with 1e-14 changes of the gradient (measured: weights 1.5 % of the largest
     one apart, loss 1e-4 relative, the new one lower). Its tolerance is that of the stopped run."""
     registry, fresh = lateral_raise
-    learned = registry.create("learner", "trajectory_matching").learn(fresh())
+    # the recorded configuration: a weight per basis on the expert-mean scale, expert contexts
+    options = {"contexts": "expert", "tie": "basis", "scale": "expert_mean"}
+    learned = registry.create("learner", "trajectory_matching", **options).learn(fresh())
     recorded = np.array(RECORDED["learners"]["trajectory_matching"]["weights"])
     loss = RECORDED["learners"]["trajectory_matching"]["final"]["loss"]
     assert learned.record[-1]["loss"] <= loss * (1 + 1e-3)

@@ -18,3 +18,11 @@ verify_points: 200       # points per segment where the constraint rows are veri
 # range as the same motion over a longer or shorter range (same duration); off
 # keeps them on the phase axis they were learned on (docs/psm.md).
 map_timing_targets: true
+# Where the expert timing targets come from: "progress" (the training
+# demonstrations' mean progress in normalised time, laid over their phase range in
+# their mean duration) or "phase" (the mean of their xdot^2(x) and u(x) at equal
+# phase, which sags towards rest where only some of them have started or stopped).
+timing_targets: progress
+# Fraction of the phase range over which the timing targets are blended onto the
+# plan's own start and goal speed (0: off; docs/psm.md).
+timing_blend: 0.05

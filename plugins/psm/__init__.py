@@ -28,6 +28,16 @@ map_timing_targets : bool, default True
     goal short of (or past) the training range gets the same motion over a
     shorter (longer) range in the same time, ``xdot^2 -> xdot^2 / k^2`` and
     ``u -> u / k`` at the matching phase ``x_0 + k (x - x_start)``.
+timing_targets : "progress" (default) or "phase"
+    Where the expert timing targets (effort and kinetic energy with desired
+    "expert") come from: the training demonstrations' mean progress in
+    normalised time (:func:`~psmkit_plugins.psm.progress.mean_progress`), laid
+    over their phase range in their mean duration; or the mean of their own
+    ``xdot^2(x)`` and ``u(x)`` at equal phase.
+timing_blend : float, default 0.05
+    Blend the timing targets onto the plan's own start and goal speed (at rest
+    unless given) over this fraction of the phase range at each end
+    (:meth:`~psmkit_plugins.psm.space.PSMSpace.with_timing_ends`); 0 leaves them as learned.
 max_reversal : float, default 0.25
     A training demonstration whose phase falls back by more than this fraction
     of its range is refused (a raise and its lowering; noise never is).
@@ -39,6 +49,7 @@ Modules, one job each
 ---------------------
 ``space``       the parameter layout and the characteristics as linear maps
 ``expert``      a demonstration's characteristics as smooth functions of its phase
+``progress``    the demonstrations' mean progress in normalised time (the timing targets)
 ``model``       :class:`PhaseSpaceModel`: fitting, objectives, the two-stage QP plan, reproduction
 ``rows``        constraint rows of the QPs: fixing a block, locating and explaining violations
 ``plan``        :class:`PSMPlan`, the optimal PSM of one context

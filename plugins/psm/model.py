@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -23,6 +24,7 @@ from psmkit.interfaces import (
 from psmkit.phase import PhaseTransform
 from psmkit_plugins.psm.controller import PSMController, rollout
 from psmkit_plugins.psm.plan import PSMPlan
+from psmkit_plugins.psm.progress import mean_progress
 from psmkit_plugins.psm.rows import explain_infeasible, restrict_rows, worst_phases
 from psmkit_plugins.psm.space import PSMSpace
 from psmkit_plugins.psm.weights import PSMWeightProblem
@@ -31,6 +33,8 @@ __all__ = ["PhaseSpaceModel", "REST_SPEED"]
 
 #: Below this phase speed [rad/s] a start counts as at rest (no direction constraint).
 REST_SPEED = 0.05
+#: Where the expert timing targets come from (option ``timing_targets``).
+TIMING_TARGETS = ("progress", "phase")
 
 
 class PhaseSpaceModel(TrajectoryModel):
@@ -56,12 +60,18 @@ class PhaseSpaceModel(TrajectoryModel):
         terminal_stiffness: float | None = None,
         verify_points: int = 200,
         map_timing_targets: bool = True,
+        timing_targets: str = "progress",
+        timing_blend: float = 0.05,
     ) -> None:
         if solver not in SOLVERS:
             raise ConfigError(f"psm: unknown solver {solver!r}; choose one of {sorted(SOLVERS)}")
         for label, value in (("stiffness", stiffness), ("damping", damping), ("control_rate", control_rate), ("min_energy", min_energy)):
             if not value > 0:
                 raise ConfigError(f"psm: {label} must be positive, got {value}")
+        if timing_targets not in TIMING_TARGETS:
+            raise ConfigError(f"psm: timing_targets must be one of {TIMING_TARGETS}, got {timing_targets!r}")
+        if not 0 <= timing_blend < 0.5:
+            raise ConfigError(f"psm: timing_blend is a fraction of the phase range in [0, 0.5), got {timing_blend}")
         if positivity_points < 2 or verify_points < positivity_points:
             raise ConfigError("psm: positivity_points must be >= 2 and verify_points >= positivity_points")
         self.options = dict(
@@ -70,6 +80,7 @@ class PhaseSpaceModel(TrajectoryModel):
             min_energy=float(min_energy), max_reversal=float(max_reversal), min_alignment=float(min_alignment),
             settle_tolerance=float(settle_tolerance), verify_points=int(verify_points),
             map_timing_targets=bool(map_timing_targets),
+            timing_targets=str(timing_targets), timing_blend=float(timing_blend),
             terminal_stiffness=None if terminal_stiffness is None else float(terminal_stiffness),
         )
         self.space: PSMSpace | None = None
@@ -83,6 +94,8 @@ class PhaseSpaceModel(TrajectoryModel):
         self.mean_goal: np.ndarray | None = None
         self.mean_goal_phase = 0.0
         self.reference_phase_range = (0.0, 0.0)
+        #: (family, basis) pairs fitted on the training demonstrations (empty for a loaded model).
+        self._pairs: list[tuple[BasisObjective, Basis]] = []
 
     # -- fitting ------------------------------------------------------------------------
     def fit(self, demos: Sequence[Demonstration]) -> PhaseSpaceModel:
@@ -120,20 +133,62 @@ class PhaseSpaceModel(TrajectoryModel):
         if len(set(names)) != len(names):
             raise ConfigError("two objective families produce bases with the same name; list each objective once")
         grid = space.desired_grid()
-        tables = {basis.name: family.desired_values(basis, grid) for family, basis in pairs}
+        tables, self.reference_phase_range = self.desired_tables(pairs, demos, grid)
         timing = [b.name for _, b in pairs if b.characteristic in ("effort", "kinetic_energy")]
         space.set_desired(grid, tables, timing)
         self.bases = [b for _, b in pairs]
-        # where the timing targets come from: the range a reproduction from a training
-        # demonstration's first to its last sample spans (rest included)
-        self.reference_phase_range = (
-            float(np.mean([space.transform.phase(d.q_smooth[0]) for d in demos])),
-            float(np.mean([space.transform.phase(d.q_smooth[-1]) for d in demos])),
-        )
+        self._pairs = pairs
         problem = PSMWeightProblem(self, pairs, list(demos))
         self.weights = problem.normalising_weights()
         self.weights_learner = "normalised"
         return problem
+
+    def desired_tables(
+        self, pairs: Sequence[tuple[BasisObjective, Basis]], demos: Sequence[Demonstration], grid: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], tuple[float, float]]:
+        """Desired values of every basis at the phases ``grid`` (shape (G,) each) from ``demos``, and
+        the reference phase range the timing targets are laid over: the mean phase of the
+        demonstrations' first and last samples (the range a reproduction from a demonstration's
+        first to its last pose spans, rest included).
+
+        A family whose desired value is the expert mean gets the mean of its values on ``demos``
+        (so a subset of the training demonstrations gives its own targets, see
+        :meth:`with_demonstrations`); the others give their own values. With
+        ``timing_targets="progress"`` the expert timing targets (effort and kinetic energy) come
+        from :func:`~psmkit_plugins.psm.progress.mean_progress`.
+        """
+        space = self._require_space()
+        reference = (
+            float(np.mean([space.transform.phase(d.q_smooth[0]) for d in demos])),
+            float(np.mean([space.transform.phase(d.q_smooth[-1]) for d in demos])),
+        )
+        tables = {}
+        for family, basis in pairs:
+            if family.desires_expert_mean and family.distributed:
+                tables[basis.name] = np.mean([family.values(basis, space, d, grid) for d in demos], axis=0)
+            else:
+                tables[basis.name] = family.desired_values(basis, grid)
+        timing = [
+            b for f, b in pairs if f.desires_expert_mean and b.characteristic in ("effort", "kinetic_energy")
+        ]
+        if timing and self.options["timing_targets"] == "progress":
+            energy, effort = mean_progress(space, demos).timing_tables(grid, *reference)
+            for basis in timing:
+                tables[basis.name] = energy if basis.characteristic == "kinetic_energy" else effort
+        return tables, reference
+
+    def with_demonstrations(self, demos: Sequence[Demonstration]) -> PhaseSpaceModel:
+        """A view of this model (transform, bases, weights and options shared) whose desired values
+        and reference range come from ``demos`` only: the model a subset of the training
+        demonstrations gives (leave-one-out learning reproduces each demonstration with the
+        others' view, as a new repetition is reproduced)."""
+        space = self._require_space()
+        if not self._pairs:
+            raise ConfigError("the psm has no objectives fitted on demonstrations: call use_objectives first")
+        view = copy.copy(self)
+        view.space = space._with_context(space.context)
+        view.space._desired, view.reference_phase_range = self.desired_tables(self._pairs, demos, space._desired_grid)
+        return view
 
     def restore_objectives(self, objectives: Sequence[BasisObjective]) -> None:
         names = [f.name for f in objectives]
@@ -321,10 +376,7 @@ class PhaseSpaceModel(TrajectoryModel):
             goal_velocity = self._vector(goal_velocity, n, "goal_velocity")
         elif end_at_rest:
             goal_velocity = np.zeros(n)
-        x_goal = self.mean_goal_phase if goal is None else float(space.transform.phase(goal))
-        bound = self.bind(start, start_velocity, x_goal)
-        if self.options["map_timing_targets"]:
-            bound = bound.with_reference_range(*self.reference_phase_range)
+        bound = self.reproduction_space(start, start_velocity, goal, goal_velocity)
         check_constraint_support(self, constraints)
         speed_limits = [v for v in (c.max_phase_speed() for c in constraints) if v is not None]
         scale = 1.0
@@ -388,6 +440,31 @@ class PhaseSpaceModel(TrajectoryModel):
             info["terminal_limits"] = {k: np.min([b[k] for b in bounds], axis=0) for k in ("velocity", "acceleration")}
         info.update(solve_time=time.perf_counter() - began, objective=solution.objective, qp_rows=int(sum(s.A.shape[0] for s in sets)))
         return plan
+
+    def reproduction_space(
+        self, start: np.ndarray, start_velocity: np.ndarray, goal: np.ndarray | None, goal_velocity: np.ndarray | None
+    ) -> PSMSpace:
+        """The space bound to one reproduction: the start state (shape (n,) each, [rad], [rad/s])
+        and the goal's phase (the mean goal phase without a goal), the timing targets mapped onto
+        its phase range (``map_timing_targets``) and blended onto its start and goal speed
+        (``timing_blend``; a free end when ``goal_velocity`` is None). :meth:`plan` optimises in
+        it, and so do learners that learn in reproduction contexts
+        (:meth:`PSMWeightProblem.for_reproduction`)."""
+        space = self._require_space()
+        x_goal = self.mean_goal_phase if goal is None else float(space.transform.phase(goal))
+        bound = self.bind(start, start_velocity, x_goal)
+        if self.options["map_timing_targets"]:
+            bound = bound.with_reference_range(*self.reference_phase_range)
+        energy = next((b for b in self.bases if b.characteristic == "kinetic_energy" and b.name in space._timing_scaled), None)
+        if self.options["timing_blend"] > 0 and energy is not None:
+            context = bound.context
+            target = bound.desired(energy, np.array([context.x_start, context.x_goal]))
+            goal_excess = 0.0
+            if goal_velocity is not None:
+                goal_excess = float(target[1]) - max(float(space.transform.to_phase(goal_velocity)[0]), 0.0) ** 2
+            width = self.options["timing_blend"] * (context.x_goal - context.x_start)
+            bound = bound.with_timing_ends(float(target[0]) - context.energy_start, goal_excess, width)
+        return bound
 
     def _solve_refined(
         self,
@@ -550,6 +627,9 @@ class PhaseSpaceModel(TrajectoryModel):
     def from_data(cls, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> PhaseSpaceModel:
         # 0.1 models judged reversals by the fraction of backward samples (max_backward_fraction)
         options = {k: v for k, v in meta["options"].items() if k != "max_backward_fraction"}
+        # models saved before the progress timing targets keep the timing they were planned with
+        options.setdefault("timing_targets", "phase")
+        options.setdefault("timing_blend", 0.0)
         model = cls(**options)
         transform = PhaseTransform.from_data({k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("transform/")})
         model.space = PSMSpace(transform, model.options["order"])

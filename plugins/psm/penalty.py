@@ -289,6 +289,13 @@ class PSMPenalty(psmkit.Evaluator):
         """Whether this evaluator grades along the anatomical progress."""
         return self.options["progress"] == "anatomical"
 
+    def grading_weights(self) -> str | None:
+        if self.anatomical or self.options["weights"] == "consistency":
+            # each group's tolerated spread, learned here: independent of the model's weights,
+            # which are chosen for reproduction
+            return "consistency: each basis by its spread over the training demonstrations, learned by psm_penalty"
+        return "the model's learned weights"
+
     def supports_model(self, model: Any) -> str | None:
         if self.anatomical:
             # it grades the demonstrations themselves: any model (or none) of the arm's joints

@@ -42,6 +42,10 @@ class Context:
     #: (r0, r1): the phase range the timing targets were learned on; the targets are
     #: mapped onto [x_start, x_goal] as the same motion over a longer or shorter range.
     reference_range: tuple[float, float] | None = None
+    #: (c_start, c_goal, width): how far the (mapped, scaled) xdot^2 target lies above the plan's
+    #: own start and goal value, and the phase width over which the timing targets are blended
+    #: onto those values (see :meth:`PSMSpace.with_timing_ends`).
+    timing_ends: tuple[float, float, float] | None = None
 
 
 class PSMSpace(CharacteristicSpace):
@@ -138,6 +142,19 @@ class PSMSpace(CharacteristicSpace):
         ``low + k (x - x_start)``, ``k = (high - low) / (x_goal - x_start)``.
         """
         return self._with_context(replace(self._require_context(), reference_range=(float(low), float(high))))
+
+    def with_timing_ends(self, start_excess: float, goal_excess: float, width: float) -> PSMSpace:
+        """The same context with the timing targets blended onto the plan's own start and goal speed.
+
+        Expert targets come from recordings that start and end moving; a plan from rest (to rest)
+        that follows them would trade its start deficit against the effort target over the whole
+        motion. With ``c`` the excess [rad^2/s^2] of the ``xdot^2`` target over the plan's value at
+        the start (goal) and ``s = |x - x_end| / width < 1``: ``xdot^2 -= c (1 - s)^2``, and
+        ``u += c (1 - s) / width`` at the start, ``u -= c (1 - s) / width`` at the goal (half the
+        x-derivative, so the pair stays consistent). ``goal_excess = 0`` for a free end.
+        """
+        ends = (float(start_excess), float(goal_excess), float(width))
+        return self._with_context(replace(self._require_context(), timing_ends=ends))
 
     def _with_context(self, context: Context) -> PSMSpace:
         """A shallow copy with another context: caches and desired tables stay shared."""
@@ -265,6 +282,21 @@ class PSMSpace(CharacteristicSpace):
             values = np.interp(x, self._desired_grid, table)
         if timing:
             values = values * context.timing_scale
+            if context.timing_ends is not None and context.timing_ends[2] > 0:
+                values = self._blend_ends(basis, np.asarray(x, dtype=float), values, context)
+        return values
+
+    @staticmethod
+    def _blend_ends(basis: Basis, x: np.ndarray, values: np.ndarray, context: Context) -> np.ndarray:
+        """The timing targets blended onto the plan's start and goal speed (:meth:`with_timing_ends`)."""
+        start_excess, goal_excess, width = context.timing_ends
+        for edge, excess, sign in ((context.x_start, start_excess, 1.0), (context.x_goal, goal_excess, -1.0)):
+            s = sign * (x - edge) / width
+            near = np.where((s >= 0) & (s < 1), 1.0 - s, 0.0)
+            if basis.characteristic == "kinetic_energy":
+                values = values - excess * near**2
+            else:
+                values = values + sign * excess * near / width
         return values
 
     def desired_grid(self) -> np.ndarray:

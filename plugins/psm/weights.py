@@ -53,9 +53,18 @@ class PSMWeightProblem(WeightLearningProblem):
         Training demonstrations (or the demonstrations to score).
     fast : bool
         Solve the inner QPs on the fast path (default) or through CVXPY.
+    contexts : "expert" or "reproduction"
+        Demonstration d's inner problem. "expert" (default, the reference statement): from d's own
+        start state (the expert curves' start speed and directions) over d's own phase range,
+        final state free. "reproduction": as :meth:`PhaseSpaceModel.plan` reproduces d, from its
+        first pose at rest to its last pose at rest, in the model's reproduction context
+        (:meth:`PhaseSpaceModel.reproduction_space`).
+    leave_one_out : bool
+        With reproduction contexts, pose d's inner problem with the desired values of the other
+        demonstrations (:meth:`PhaseSpaceModel.with_demonstrations`), as a new repetition is reproduced.
     """
 
-    capabilities = frozenset({"leave_one_out", "parameters", "weight_gradient", "matching"})
+    capabilities = frozenset({"leave_one_out", "parameters", "weight_gradient", "matching", "reproduction"})
 
     def __init__(
         self,
@@ -63,7 +72,14 @@ class PSMWeightProblem(WeightLearningProblem):
         pairs: Sequence[tuple[BasisObjective, Basis]],
         demos: Sequence[Demonstration],
         fast: bool = True,
+        contexts: str = "expert",
+        leave_one_out: bool = False,
     ) -> None:
+        if contexts not in ("expert", "reproduction"):
+            raise ConfigError(f"contexts must be 'expert' or 'reproduction', got {contexts!r}")
+        self.contexts = contexts
+        self.leave_one_out = bool(leave_one_out)
+        self._views: dict[int, PhaseSpaceModel] = {}
         self.model = model
         self.pairs = list(pairs)
         self.demos = list(demos)
@@ -91,6 +107,23 @@ class PSMWeightProblem(WeightLearningProblem):
         if not model.bases:
             raise ConfigError("the psm has no objectives: train it first")
         return cls(model, [(model._family_of(k), b) for k, b in enumerate(model.bases)], demos, fast)
+
+    def for_reproduction(self, leave_one_out: bool = False) -> PSMWeightProblem:
+        """The same bases and demonstrations with reproduction contexts (expert values shared)."""
+        if self.contexts == "reproduction" and self.leave_one_out == bool(leave_one_out):
+            return self
+        other = PSMWeightProblem(self.model, self.pairs, self.demos, self.fast, "reproduction", leave_one_out)
+        other._expert_values = self._expert_values
+        return other
+
+    def inner_model(self, demo_index: int) -> PhaseSpaceModel:
+        """The model demonstration d's inner problem is posed with (the others' view when leaving one out)."""
+        if not (self.contexts == "reproduction" and self.leave_one_out and len(self.demos) > 1):
+            return self.model
+        if demo_index not in self._views:
+            others = [demo for i, demo in enumerate(self.demos) if i != demo_index]
+            self._views[demo_index] = self.model.with_demonstrations(others)
+        return self._views[demo_index]
 
     @property
     def n_demonstrations(self) -> int:
@@ -150,18 +183,31 @@ class PSMWeightProblem(WeightLearningProblem):
         velocity = space.transform.from_phase(speed * np.concatenate([[1.0], slopes]))
         return demo.q_smooth[profile.start], velocity, curves.x_range[1]
 
+    def _states(self, demo_index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Start, start velocity, goal and goal velocity of demonstration d's inner problem."""
+        if self.contexts == "reproduction":
+            demo = self.demos[demo_index]
+            rest = np.zeros(demo.q_smooth.shape[1])
+            return demo.q_smooth[0], rest, demo.q_smooth[-1], rest
+        start, velocity, _ = self.context(demo_index)
+        return start, velocity, None, None
+
     def _bound(self, demo_index: int):
-        start, velocity, x_goal = self.context(demo_index)
-        return self.model.bind(start, velocity, x_goal), start, velocity
+        start, velocity, goal, goal_velocity = self._states(demo_index)
+        if self.contexts == "reproduction":
+            space = self.inner_model(demo_index).reproduction_space(start, velocity, goal, goal_velocity)
+            return space, start, velocity
+        return self.model.bind(start, velocity, self.context(demo_index)[2]), start, velocity
 
     def qp(self, demo_index: int) -> tuple[FastQP | WeightedQP, np.ndarray]:
         """The cached QP of demonstration d and the indices of its model-side bases."""
         if demo_index not in self._qps:
-            model = self.model
+            model = self.inner_model(demo_index)
             bound, start, velocity = self._bound(demo_index)
+            _, _, goal, goal_velocity = self._states(demo_index)
             terms, index = model.terms(bound)
             grid = model.phase_grid(bound, model.options["positivity_points"])
-            structural = model.structural_constraints(bound, start, velocity, None, None, grid)
+            structural = model.structural_constraints(bound, start, velocity, goal, goal_velocity, grid)
             where = f"training demonstration {self.demos[demo_index].name!r}"
             if self.fast:
                 qp: FastQP | WeightedQP = FastQP(terms, [structural], model.space.n_params, where)
