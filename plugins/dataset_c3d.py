@@ -1,7 +1,7 @@
 """The ``c3d`` dataset: C3D marker recordings through ezc3d.
 
 A directory of ``.c3d`` files, one demonstration per file, labelled like the
-``files`` dataset (``manifest.csv`` with ``file,label``, else the first
+``files`` dataset (``manifest.csv`` with ``file,label`` and an optional ``subject``, else the first
 folder: ``therapist/``, ``correct/``, ``erroneous/``). Markers are found by
 name: ``marker_names`` maps the IK's roles (:data:`psmkit.kinematics.MARKER_ROLES`:
 C7, T10, CLAV, STRN, R/L SHO, ELB, WRA, WRB) to the labels in the files,
@@ -300,6 +300,7 @@ class C3dDataset(psmkit.DatasetSource):
                             "units": info["units"],
                             "frames": int(t.size),
                             **processed.metadata,
+                            **({} if item.subject is None else {"subject": item.subject}),
                         },
                         name=item.name,
                     )

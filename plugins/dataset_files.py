@@ -3,7 +3,7 @@
 Layout (see docs/data.md)::
 
     my_exercise/
-        manifest.csv            optional: columns file,label
+        manifest.csv            optional: columns file,label[,subject]
         therapist/rep01.csv     otherwise the first folder is the label
         correct/rep02.npz
         erroneous/rep03.csv
@@ -324,6 +324,7 @@ class FilesDataset(psmkit.DatasetSource):
                     metadata={
                         **demo.metadata,
                         "source_file": item.path.relative_to(root).as_posix(),
+                        **({} if item.subject is None else {"subject": item.subject}),
                     }
                 )
             )

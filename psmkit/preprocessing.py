@@ -178,7 +178,7 @@ def parse_numeric_table(
     return table  # pragma: no cover - loadtxt and the line check agree
 
 
-#: Name of the optional label manifest of a directory dataset (columns ``file,label``).
+#: Name of the optional label manifest of a directory dataset (columns ``file,label``, optional ``subject``).
 MANIFEST_NAME = "manifest.csv"
 
 
@@ -194,11 +194,15 @@ class LabelledFile:
         From the manifest, else the first folder under the root, else ``unlabelled``.
     name : str
         Path relative to the root, without its suffix (``correct/rep01``).
+    subject : str or None
+        Who performed it, from the manifest's optional ``subject`` column (None without one,
+        or where its cell is empty); grading protocols across people need it.
     """
 
     path: Path
     label: str
     name: str
+    subject: str | None = None
 
 
 def labelled_files(
@@ -207,7 +211,8 @@ def labelled_files(
     """Recording files under ``root`` with their labels.
 
     Labels come from ``root/manifest.csv`` (header ``file,label``, paths
-    relative to ``root``) when it exists; otherwise from the first folder
+    relative to ``root``, and optionally a ``subject`` column naming who
+    performed each recording) when it exists; otherwise from the first folder
     below ``root`` (``therapist/``, ``correct/``, ``erroneous/`` or any other
     name); files directly in ``root`` are ``unlabelled``.
 
@@ -281,7 +286,9 @@ def labelled_files(
             f"{manifest_path}: the first row must name the columns 'file' and 'label', got {rows[:1]}"
         )
     file_column, label_column = header.index("file"), header.index("label")
+    subject_column = header.index("subject") if "subject" in header else None
     labels: dict[Path, str] = {}
+    subjects: dict[Path, str | None] = {}
     for number, row in enumerate(rows[1:], start=2):
         if not any(cell.strip() for cell in row):
             continue
@@ -291,13 +298,14 @@ def labelled_files(
             )
         path = (root / row[file_column].strip()).resolve()
         labels[path] = row[label_column].strip()
+        subjects[path] = (row[subject_column].strip() or None) if subject_column is not None else None
     files = []
     for path in found:
         label = labels.pop(path.resolve(), None)
         if label is None:
             dropped.append(DroppedItem(name_of(path), f"not listed in {manifest}"))
         else:
-            files.append(LabelledFile(path, label, name_of(path)))
+            files.append(LabelledFile(path, label, name_of(path), subjects[path.resolve()]))
     for path in labels:
         listed = (
             path.relative_to(root.resolve()).as_posix()

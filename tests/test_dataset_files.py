@@ -93,6 +93,18 @@ def test_manifest_labels_and_unlisted_files(folder):
     }
 
 
+def test_manifest_subjects_reach_the_metadata(folder):
+    (folder / "manifest.csv").write_text(
+        "file,label,subject\ntherapist/rep01.csv,therapist,ann\ncorrect/rep02.npz,correct,ben\n"
+        "erroneous/rep03.csv,erroneous,\n"
+    )
+    demos = FilesDataset(path=str(folder), signals=["trunk_tilt"]).load()
+    subjects = {d.name: d.metadata.get("subject") for d in demos}
+    # an empty cell: who performed it is unknown, and the key is left out
+    assert subjects == {"therapist/rep01": "ann", "correct/rep02": "ben", "erroneous/rep03": None}
+    assert "subject" not in demos[1].metadata
+
+
 def test_degrees_and_declared_sample_rate(tmp_path):
     _, q, tilt = trajectory()
     write_csv(
