@@ -44,7 +44,7 @@ def test_the_default_grades_people_it_was_not_trained_on(graded, exercise):
     assert result["cohort"]["mean"] >= 0.95, result["cohort"]
 
 
-@pytest.mark.parametrize("exercise", ["lateral_raise", "forward_raise"])
+@pytest.mark.parametrize("exercise", EXERCISES)
 def test_the_default_grades_strangers_better_than_dtw_and_gmm(graded, exercise):
     registry = psmkit.load_registry()
     sets, evaluations = graded[exercise]
