@@ -13,6 +13,7 @@ max_reversal: 0.25       # a training demonstration may fall back in phase by th
 min_alignment: 0.5       # ... and must make at least this cosine with the main axis
 settle_tolerance: 5.0e-4 # the rollout ends once the goal is held within this [rad]
 terminal_stiffness: null # stiffness of the terminal PD (null: 4 x stiffness)
+handover_fraction: 0.005 # hand over to the stopping profile no later than this fraction of the phase range before the goal
 verify_points: 200       # points per segment where the constraint rows are verified
 # Map the expert timing targets (xdot^2, u) onto each reproduction's own phase
 # range as the same motion over a longer or shorter range (same duration); off

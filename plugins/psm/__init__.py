@@ -42,7 +42,7 @@ Modules, one job each
 ``model``       :class:`PhaseSpaceModel`: fitting, objectives, the two-stage QP plan, reproduction
 ``rows``        constraint rows of the QPs: fixing a block, locating and explaining violations
 ``plan``        :class:`PSMPlan`, the optimal PSM of one context
-``controller``  :class:`PSMController` and :func:`rollout`
+``controller``  :class:`PSMController` (and its NumPy reference) and :func:`rollout`
 ``weights``     :class:`PSMWeightProblem`, the inverse-optimal-control problem
 ``fastqp``      :class:`FastQP`, the inner QP re-solved without CVXPY
 ``penalty``     the evaluator ``psm_penalty``
@@ -52,7 +52,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from psmkit_plugins.psm.controller import PSMController, rollout
+from psmkit_plugins.psm.controller import PSMController, ReferencePSMController, rollout
 from psmkit_plugins.psm.fastqp import FastQP
 from psmkit_plugins.psm.model import PhaseSpaceModel
 from psmkit_plugins.psm.penalty import PSMPenalty
@@ -64,6 +64,7 @@ __all__ = [
     "PhaseSpaceModel",
     "PSMPlan",
     "PSMController",
+    "ReferencePSMController",
     "rollout",
     "PSMSpace",
     "PSMWeightProblem",

@@ -1,16 +1,184 @@
-"""The closed-loop, time-invariant PSM control law and its rollout on a double integrator."""
+"""The closed-loop PSM control law, its NumPy reference and its rollout on a double integrator.
+
+Before the hand-over the law is time-invariant: the phase-indexed feedback
+around the plan. Ending at rest, it then hands over to a short *stopping
+profile* along the planned path, planned from the plan's own state at the
+hand-over phase, so the command is continuous in acceleration there: the
+profile starts with the plan's phase speed and phase acceleration and ends at
+the goal at rest with zero acceleration (see :func:`stopping_profile`). Once
+the profile has ended, a critically damped PD holds the goal.
+
+:class:`PSMController` evaluates the law from per-segment closed forms in
+plain floats (a few microseconds per call); :class:`ReferencePSMController`
+evaluates the same law with NumPy through :meth:`PSMPlan.reference` and is the
+reference the tests compare it with.
+"""
 
 from __future__ import annotations
 
+import bisect
+import math
+from collections.abc import Sequence
+
 import numpy as np
 
+from psmkit.errors import ConfigError
 from psmkit_plugins.psm.plan import PSMPlan
 
-__all__ = ["PSMController", "rollout"]
+__all__ = ["PSMController", "ReferencePSMController", "StoppingProfile", "rollout", "stopping_profile"]
+
+#: The stopping profile's deceleration may exceed the plan's final one by this fraction: from a
+#: state on the plan's constant-deceleration approach, stopping with the acceleration ending at
+#: zero needs somewhat more than that deceleration (the plan's rows keep a 2 % margin).
+PROFILE_PEAK_RATIO = 1.02
+
+
+class StoppingProfile:
+    """A phase trajectory ``x(s)`` with piecewise-linear acceleration, ``s`` [s] from the hand-over.
+
+    ``pieces`` holds ``(start time, x, xdot, xddot, jerk)`` of each piece; past ``duration``
+    the profile rests at its end.
+    """
+
+    def __init__(self, pieces: Sequence[tuple[float, float, float, float, float]], duration: float, end: float) -> None:
+        self.pieces = [tuple(float(v) for v in piece) for piece in pieces]
+        self.starts = [piece[0] for piece in self.pieces]
+        self.duration = float(duration)
+        self.end = float(end)
+
+    def __call__(self, s: float) -> tuple[float, float, float]:
+        """Phase [rad], phase speed [rad/s] and phase acceleration [rad/s^2] at time ``s`` [s]."""
+        if s >= self.duration:
+            return self.end, 0.0, 0.0
+        k = bisect.bisect_right(self.starts, s) - 1
+        t0, x, v, a, j = self.pieces[max(k, 0)]
+        h = s - t0
+        return x + h * (v + h * (0.5 * a + h * j / 6.0)), v + h * (a + 0.5 * j * h), a + j * h
+
+    @property
+    def peak(self) -> float:
+        """Largest |phase acceleration| [rad/s^2] (at a piece boundary: acceleration is piecewise linear)."""
+        values = [abs(p[3]) for p in self.pieces]
+        return max(values) if values else 0.0
+
+
+def _integrate(x: float, v: float, a: float, pieces: Sequence[tuple[float, float]]) -> list[tuple[float, float, float, float, float]]:
+    """``(start, x, xdot, xddot, jerk)`` of consecutive ``(duration, jerk)`` pieces, and the end state."""
+    out, t = [], 0.0
+    for duration, jerk in pieces:
+        out.append((t, x, v, a, jerk))
+        x += duration * (v + duration * (0.5 * a + duration * jerk / 6.0))
+        v += duration * (a + 0.5 * jerk * duration)
+        a += jerk * duration
+        t += duration
+    out.append((t, x, v, a, 0.0))
+    return out
+
+
+def _ramp_hold_ramp(v: float, a: float, peak: float, ramp: float) -> list[tuple[float, float]]:
+    """Pieces ``a -> -peak`` (same jerk as the last ramp), hold ``-peak``, ``-peak -> 0`` over ``ramp`` [s].
+
+    The hold is as long as removing the speed ``v`` needs (negative if the ramps alone remove more).
+    """
+    jerk = peak / ramp
+    first = abs(a + peak) / jerk
+    removed = 0.5 * first * (peak - a) + 0.5 * peak * ramp
+    hold = (v - removed) / peak
+    return [(first, -math.copysign(jerk, a + peak)), (hold, 0.0), (ramp, jerk)]
+
+
+def stopping_profile(distance: float, speed: float, acceleration: float, start: float = 0.0) -> StoppingProfile:
+    """The profile that stops the phase ``distance`` [rad] ahead from ``speed`` [rad/s], ``acceleration`` [rad/s^2].
+
+    Its acceleration is piecewise linear: a ramp from ``acceleration`` to
+    ``-A``, a hold, and a ramp from ``-A`` to 0, with
+    ``A = PROFILE_PEAK_RATIO * max(-acceleration, speed^2 / (2 distance))``
+    (at least the plan's final deceleration, and what stopping in ``distance``
+    needs); the last ramp's duration is found by bisection so that the
+    profile ends ``distance`` ahead, at rest. Where a ramp-hold-ramp cannot
+    (too little speed for the deceleration) a quintic in time does it instead.
+    """
+    if distance <= 0.0:
+        return StoppingProfile([], 0.0, start)
+    need = max(-acceleration, speed * speed / (2.0 * distance), 0.0)
+    peak = PROFILE_PEAK_RATIO * need
+    if peak > 0.0 and speed > 0.0:
+        profile = _ramp_profile(distance, speed, acceleration, peak, start)
+        if profile is not None:
+            return profile
+    return _quintic_profile(distance, speed, acceleration, start)
+
+
+def _ramp_profile(distance: float, speed: float, acceleration: float, peak: float, start: float) -> StoppingProfile | None:
+    def travelled(ramp: float) -> tuple[float, list]:
+        pieces = _ramp_hold_ramp(speed, acceleration, peak, ramp)
+        states = _integrate(start, speed, acceleration, pieces)
+        return states[-1][1] - start, pieces
+
+    # The longest last ramp with a non-negative hold (hold falls linearly with the ramp).
+    high = 1.0
+    while _ramp_hold_ramp(speed, acceleration, peak, high)[1][0] > 0.0:
+        high *= 2.0
+        if high > 1e6:
+            return None
+    low, top = 0.0, high
+    for _ in range(200):
+        middle = 0.5 * (low + top)
+        if _ramp_hold_ramp(speed, acceleration, peak, middle)[1][0] >= 0.0:
+            low = middle
+        else:
+            top = middle
+    longest = low
+    if longest <= 0.0 or travelled(longest)[0] < distance:
+        return None  # even the gentlest ramp stops short: too little speed for this deceleration
+    # Short ramps stop early (near a constant -A, v^2 / (2 A) < distance); longer ones travel further.
+    low, top = 0.0, longest
+    for _ in range(200):
+        middle = 0.5 * (low + top)
+        if travelled(middle)[0] < distance:
+            low = middle
+        else:
+            top = middle
+    pieces = _ramp_hold_ramp(speed, acceleration, peak, top)
+    states = _integrate(start, speed, acceleration, pieces)
+    return StoppingProfile(states[:-1], states[-1][0], start + distance)
+
+
+def _quintic_profile(distance: float, speed: float, acceleration: float, start: float) -> StoppingProfile:
+    """A quintic in time from the state to rest ``distance`` ahead, over the duration with the smallest peak."""
+    best = None
+    scale = distance / max(speed, 1e-9) if speed > 0 else math.sqrt(distance / max(abs(acceleration), 1e-9))
+    for factor in np.geomspace(0.5, 8.0, 60):
+        duration = float(factor * scale)
+        coefficients = _quintic(-distance, speed, acceleration, duration)
+        t = np.linspace(0.0, duration, 201)
+        position = np.polyval(coefficients[::-1], t)
+        if position.max() > 1e-9 * max(distance, 1.0):
+            continue  # it would pass the goal
+        accel = np.polyval((coefficients[2:] * np.array([2.0, 6.0, 12.0, 20.0]))[::-1], t)
+        if best is None or np.abs(accel).max() < best[0]:
+            best = (float(np.abs(accel).max()), duration, coefficients)
+    if best is None:
+        duration = float(2.0 * scale)
+        best = (0.0, duration, _quintic(-distance, speed, acceleration, duration))
+    _, duration, c = best
+    # As cubic-in-jerk pieces do not fit a quintic, sample it: 200 linear-acceleration pieces.
+    times = np.linspace(0.0, duration, 201)
+    accel = np.polyval((c[2:] * np.array([2.0, 6.0, 12.0, 20.0]))[::-1], times)
+    pieces = [(times[k + 1] - times[k], (accel[k + 1] - accel[k]) / (times[k + 1] - times[k])) for k in range(200)]
+    states = _integrate(start, speed, acceleration, pieces)
+    return StoppingProfile(states[:-1], states[-1][0], start + distance)
+
+
+def _quintic(p0: float, v0: float, a0: float, duration: float) -> np.ndarray:
+    T = duration
+    A = np.array([[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]])
+    b = -np.array([p0 + v0 * T + 0.5 * a0 * T**2, v0 + a0 * T, a0])
+    return np.concatenate([[p0, v0, 0.5 * a0], np.linalg.solve(A, b)])
 
 
 class PSMController:
-    """The closed-loop, time-invariant PSM control law ``(q, qd) -> qdd``.
+    """The PSM control law ``(q, qd) -> qdd``, evaluated from per-segment closed forms.
 
     Parameters
     ----------
@@ -18,15 +186,29 @@ class PSMController:
     stiffness, damping : float
         P and D of the phase-indexed feedback, per axis [1/s^2], [1/s].
     goal : array, shape (n,), optional
-        Pose the terminal law holds once the phase reaches the goal (default: the plan's end pose).
+        Pose the terminal law holds once the stopping profile has ended (default: the plan's end pose).
     terminal_stiffness : float, optional
-        Stiffness of the critically damped terminal PD (default 4x ``stiffness``).
+        Stiffness of the critically damped PD that holds the goal (default 4x ``stiffness``).
     terminal_limits : dict, optional
         ``{"velocity": (n,), "acceleration": (n,)}`` joint bounds [rad/s, rad/s^2]
-        the terminal law keeps to (default: ``plan.info["terminal_limits"]``,
+        the holding PD keeps to (default: ``plan.info["terminal_limits"]``,
         set by constraint sets such as ``robot_limits``). With them the PD
         becomes a cascade ``qdd = clip(D (clip(P/D e, +-v) - qd), +-a)``, the
         same law wherever neither bound is reached.
+    handover_distance : float
+        Ending at rest, hand over to the stopping profile no later than this
+        phase distance [rad] before the goal:
+        ``handover_phase = x_goal - max(-u_goal / D^2, handover_distance)``.
+    control_rate : float
+        Calls per second [Hz]; the stopping profile advances ``1 / control_rate`` per call.
+
+    The law: before ``handover_phase``, with ``x = q . V[:, 0]`` and the plan's
+    path ``q_p(x)``, phase speed ``sqrt(E(x))`` and effort ``u(x)``,
+    ``qdd = q_p'' E + q_p' u + P (q_p(x) - q) + D (q_p' sqrt(E) - qd)``;
+    after it, the same feedback around the stopping profile ``x_r(s)``
+    (the path at ``x_r``, speed ``q_p' xdot_r``, acceleration
+    ``q_p'' xdot_r^2 + q_p' xddot_r``), which starts from the plan's
+    ``(x, sqrt(E(x)), u(x))`` at the hand-over, so the command does not jump.
     """
 
     def __init__(
@@ -37,6 +219,8 @@ class PSMController:
         goal: np.ndarray | None = None,
         terminal_stiffness: float | None = None,
         terminal_limits: dict[str, np.ndarray] | None = None,
+        handover_distance: float = 0.0,
+        control_rate: float = 1000.0,
     ) -> None:
         self.plan = plan
         self.stiffness = float(stiffness)
@@ -44,34 +228,167 @@ class PSMController:
         self.goal = plan.goal_pose if goal is None else np.asarray(goal, dtype=float)
         self.terminal_stiffness = 4.0 * self.stiffness if terminal_stiffness is None else float(terminal_stiffness)
         self.terminal_damping = 2.0 * np.sqrt(self.terminal_stiffness)  # critically damped: no overshoot
+        self.control_rate = float(control_rate)
+        if not self.control_rate > 0:
+            raise ConfigError(f"PSMController: control_rate must be positive, got {control_rate}")
         self.V = plan.V
         self.terminal = False
+        self.profile: StoppingProfile | None = None
+        self._calls_since_handover = 0
         # Ending at rest, the phase feedback stalls where D sqrt(xdot^2(x)) balances the braking
-        # feedforward u_F: |u_F| / (2 D^2) short of the goal. Hand over to the terminal law
-        # before that point (twice the distance), so the goal is always reached.
+        # feedforward u_F: |u_F| / (2 D^2) short of the goal. Hand over before that point (twice
+        # the distance, or handover_distance if larger), so the goal is always reached.
         u_goal = plan.effort(plan.x_goal)
-        at_rest = plan.energy(plan.x_goal) < 1e-9
-        self.handover_phase = plan.x_goal - (max(-u_goal, 0.0) / self.damping**2 if at_rest else 0.0)
+        self.at_rest = plan.energy(plan.x_goal) < 1e-9
+        lead = max(-u_goal / self.damping**2, float(handover_distance)) if self.at_rest else 0.0
+        self.handover_phase = plan.x_goal - max(lead, 0.0)
         limits = plan.info.get("terminal_limits") if terminal_limits is None else terminal_limits
         self.terminal_velocity = None if limits is None else np.asarray(limits["velocity"], dtype=float)
         self.terminal_acceleration = None if limits is None else np.asarray(limits["acceleration"], dtype=float)
+        self._tables()
+
+    # -- precomputed closed forms -------------------------------------------------------
+    def _tables(self) -> None:
+        """Per segment: its phase origin and width, the energy integral's and the joint path's coefficients.
+
+        With ``tau = (x - c_j) / w_j`` the joint path is ``q_p(x) = V[:, 0] x + L(tau)``,
+        ``L = V[:, 1:] lateral(tau)``, a polynomial per joint whose derivatives in x
+        are folded into the coefficients here, once (highest power first, for Horner's rule).
+        """
+        plan = self.plan
+        V = np.asarray(self.V, dtype=float)
+        self._axis = V[:, 0].tolist()
+        self._n = V.shape[0]
+        self._cuts = list(plan._cuts)
+        self._segments = []
+        order = plan.coefficients.shape[2]
+        d = np.arange(order)
+        for j in range(plan.widths.size):
+            w = float(plan.widths[j])
+            joint = V[:, 1:] @ plan.coefficients[:, j, :]  # (n, order) in powers of tau
+            polynomials = tuple(
+                (tuple(row[::-1].tolist()), tuple((row[1:] * d[1:] / w)[::-1].tolist()),
+                 tuple((row[2:] * d[2:] * (d[2:] - 1) / w**2)[::-1].tolist()), self._axis[i])
+                for i, row in enumerate(joint)
+            )
+            self._segments.append((
+                float(plan.cut_points[j]), w, float(plan._U_cut[j]), float(plan.knots[j]), float(plan.knots[j + 1]),
+                polynomials,
+            ))
+        self._energy_start, self._U_start = float(plan.energy_start), float(plan._U_start)
+        self._x_start, self._x_goal = float(plan.x_start), float(plan.x_goal)
+
+    def _track(self, q: Sequence[float], qd: Sequence[float], x_ref: float, speed: float | None, accel: float, offset: float) -> list[float]:
+        """Feedback around the path at ``x_ref`` moving at ``speed`` with ``accel`` (phase units).
+
+        ``speed=None`` takes the plan's own timing at ``x_ref`` (the phase law);
+        ``offset`` moves the reference along the phase axis (a phase before the start).
+        """
+        c, w, U, u0, u1, polynomials = self._segments[bisect.bisect_right(self._cuts, x_ref)]
+        tau = (x_ref - c) / w
+        if speed is None:
+            # as PSMPlan.energy and PSMPlan.effort, in the same order of operations
+            integral = U + w * (u0 * tau + 0.5 * (u1 - u0) * tau * tau)
+            energy = self._energy_start + 2.0 * (integral - self._U_start)
+            energy = energy if energy > 0.0 else 0.0
+            speed = math.sqrt(energy)
+            accel = (1 - tau) * u0 + tau * u1
+        else:
+            energy = speed * speed
+        P, D = self.stiffness, self.damping
+        out = []
+        for (value, slope, bend, axis), qi, qdi in zip(polynomials, q, qd):
+            p = 0.0
+            for coefficient in value:
+                p = p * tau + coefficient
+            dp = 0.0
+            for coefficient in slope:
+                dp = dp * tau + coefficient
+            d2p = 0.0
+            for coefficient in bend:
+                d2p = d2p * tau + coefficient
+            dp += axis
+            out.append(d2p * energy + dp * accel + P * (axis * (x_ref + offset) + p - qi) + D * (dp * speed - qdi))
+        return out
+
+    def _phase_command(self, q: Sequence[float], qd: Sequence[float], x: float) -> list[float]:
+        at = x if x > self._x_start else self._x_start
+        return self._track(q, qd, at, None, 0.0, x - at)
+
+    def _start_profile(self, x: float) -> None:
+        """Plan the stopping profile from the plan's state at the hand-over phase ``x``."""
+        energy, u = self.plan.energy(x), self.plan.effort(x)
+        speed = math.sqrt(energy) if energy > 0.0 else 0.0
+        self.profile = stopping_profile(self._x_goal - x, speed, u, start=x) if self.at_rest else None
+        self._calls_since_handover = 0
+
+    def _hold(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        if self.terminal_velocity is None:
+            return self.terminal_stiffness * (self.goal - q) - self.terminal_damping * qd
+        gain = self.terminal_stiffness / self.terminal_damping
+        target = np.clip(gain * (self.goal - q), -self.terminal_velocity, self.terminal_velocity)
+        command = self.terminal_damping * (target - qd)
+        return np.clip(command, -self.terminal_acceleration, self.terminal_acceleration)
+
+    def _profile_command(self, q: Sequence[float], qd: Sequence[float], s: float) -> list[float]:
+        x_ref, speed, accel = self.profile(s)
+        return self._track(q, qd, x_ref, speed, accel, 0.0)
+
+    def step(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
+        """The command for joint positions ``q`` [rad] and speeds ``qd`` [rad/s], n floats each, as n floats [rad/s^2]."""
+        if not self.terminal:
+            axis = self._axis
+            x = 0.0
+            for i in range(self._n):
+                x += q[i] * axis[i]
+            if x < self.handover_phase:
+                return self._phase_command(q, qd, x)
+            self.terminal = True
+            self._start_profile(x)
+        return self._terminal(q, qd)
+
+    def _terminal(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
+        s = self._calls_since_handover / self.control_rate
+        self._calls_since_handover += 1
+        if self.profile is not None and s < self.profile.duration:
+            return self._profile_command(q, qd, s)
+        return self._hold(np.asarray(q, dtype=float), np.asarray(qd, dtype=float)).tolist()
 
     def __call__(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        q_phase = q @ self.V
-        qd_phase = qd @ self.V
+        """The command [rad/s^2], shape (n,), for ``q`` [rad] and ``qd`` [rad/s], shape (n,) each."""
+        return np.array(self.step(np.asarray(q, dtype=float).tolist(), np.asarray(qd, dtype=float).tolist()))
+
+
+class ReferencePSMController(PSMController):
+    """The same law as :class:`PSMController`, evaluated with NumPy through :meth:`PSMPlan.reference`.
+
+    Slower (about 3x); the tests check that the fast closed forms equal it.
+    """
+
+    def step(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
+        return self(np.asarray(q, dtype=float), np.asarray(qd, dtype=float)).tolist()
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        q_phase, qd_phase = q @ self.V, qd @ self.V
         x = float(q_phase[0])
-        if self.terminal or x >= self.handover_phase:
+        if not self.terminal:
+            if x < self.handover_phase:
+                position, velocity, acceleration = self.plan.reference(max(x, self.plan.x_start))
+                position[0] = x
+                return self.V @ (acceleration + self.stiffness * (position - q_phase) + self.damping * (velocity - qd_phase))
             self.terminal = True
-            if self.terminal_velocity is None:
-                return self.terminal_stiffness * (self.goal - q) - self.terminal_damping * qd
-            gain = self.terminal_stiffness / self.terminal_damping
-            target = np.clip(gain * (self.goal - q), -self.terminal_velocity, self.terminal_velocity)
-            command = self.terminal_damping * (target - qd)
-            return np.clip(command, -self.terminal_acceleration, self.terminal_acceleration)
-        position, velocity, acceleration = self.plan.reference(max(x, self.plan.x_start))
-        position[0] = x
-        command = acceleration + self.stiffness * (position - q_phase) + self.damping * (velocity - qd_phase)
-        return self.V @ command
+            self._start_profile(x)
+        s = self._calls_since_handover / self.control_rate
+        self._calls_since_handover += 1
+        if self.profile is None or s >= self.profile.duration:
+            return self._hold(q, qd)
+        x_ref, speed, accel = self.profile(s)
+        value, slope, bend = self.plan.lateral(x_ref)
+        position = np.concatenate([[x_ref], value])
+        velocity = np.concatenate([[speed], slope * speed])
+        acceleration = np.concatenate([[accel], bend * speed**2 + slope * accel])
+        return self.V @ (acceleration + self.stiffness * (position - q_phase) + self.damping * (velocity - qd_phase))
 
 
 def rollout(
@@ -84,34 +401,65 @@ def rollout(
     rest_speed: float = 1e-2,
     push: tuple[float, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    """Run the controller on a double integrator with zero-order hold at ``control_rate``.
+    """Run the controller on a double integrator with zero-order hold at ``control_rate`` [Hz].
 
     The plant update ``q += qd dt + qdd dt^2 / 2, qd += qdd dt`` is exact for a
     held acceleration. Stops once the terminal law holds the goal within
-    ``settle_tolerance`` rad with every joint slower than ``rest_speed`` rad/s, or at ``max_time``.
+    ``settle_tolerance`` rad with every joint slower than ``rest_speed`` rad/s, or at ``max_time`` [s].
     ``push = (time, velocity change)`` applies an impulse, for disturbance tests.
+    A controller with a ``step(q, qd)`` on lists of floats is run in plain floats
+    (no array per step); any other callable ``(q, qd) -> qdd`` on arrays.
 
     Returns t (T,), q, qd, qdd (T, n) and whether the arm settled at the goal.
     """
+    rate = getattr(controller, "control_rate", control_rate)
+    if rate != control_rate:
+        raise ConfigError(f"rollout at {control_rate} Hz of a controller made for {rate} Hz")
     dt = 1.0 / control_rate
     steps = int(np.ceil(max_time * control_rate))
-    q = np.array(q0, dtype=float)
-    qd = np.array(qd0, dtype=float)
-    ts, qs, qds, qdds = [], [], [], []
     push_step = None if push is None else int(round(push[0] * control_rate))
+    impulse = None if push is None else np.asarray(push[1], dtype=float).tolist()
+    step = getattr(controller, "step", None)
+    if step is None:
+        return _rollout_arrays(controller, q0, qd0, dt, steps, settle_tolerance, rest_speed, push_step, impulse)
+    q = np.asarray(q0, dtype=float).tolist()
+    qd = np.asarray(qd0, dtype=float).tolist()
+    goal = np.asarray(controller.goal, dtype=float).tolist()
+    n = len(q)
+    qs, qds, qdds = [], [], []
     settled = False
     for k in range(steps + 1):
         if k == push_step:
-            qd = qd + push[1]
+            qd = [qd[i] + impulse[i] for i in range(n)]
+        qdd = step(q, qd)
+        qs.append(q)
+        qds.append(qd)
+        qdds.append(qdd)
+        if controller.terminal and max(abs(goal[i] - q[i]) for i in range(n)) < settle_tolerance and max(abs(v) for v in qd) < rest_speed:
+            settled = True
+            break
+        # in the order numpy evaluates the array update, so both paths give the same floats
+        q = [q[i] + qd[i] * dt + 0.5 * qdd[i] * dt * dt for i in range(n)]
+        qd = [qd[i] + qdd[i] * dt for i in range(n)]
+    t = np.arange(len(qs)) * dt
+    return t, np.array(qs), np.array(qds), np.array(qdds), settled
+
+
+def _rollout_arrays(controller, q0, qd0, dt, steps, settle_tolerance, rest_speed, push_step, impulse):
+    q = np.array(q0, dtype=float)
+    qd = np.array(qd0, dtype=float)
+    qs, qds, qdds = [], [], []
+    settled = False
+    for k in range(steps + 1):
+        if k == push_step:
+            qd = qd + np.asarray(impulse)
         qdd = controller(q, qd)
-        ts.append(k * dt)
         qs.append(q.copy())
         qds.append(qd.copy())
         qdds.append(qdd)
-        if controller.terminal and np.max(np.abs(controller.goal - q)) < settle_tolerance and np.max(np.abs(qd)) < rest_speed:
+        if getattr(controller, "terminal", False) and np.max(np.abs(controller.goal - q)) < settle_tolerance and np.max(np.abs(qd)) < rest_speed:
             settled = True
             break
         q = q + qd * dt + 0.5 * qdd * dt * dt
         qd = qd + qdd * dt
-    return np.array(ts), np.array(qs), np.array(qds), np.array(qdds), settled
-
+    return np.arange(len(qs)) * dt, np.array(qs), np.array(qds), np.array(qdds), settled

@@ -56,12 +56,15 @@ class PhaseSpaceModel(TrajectoryModel):
         terminal_stiffness: float | None = None,
         verify_points: int = 200,
         map_timing_targets: bool = True,
+        handover_fraction: float = 0.005,
     ) -> None:
         if solver not in SOLVERS:
             raise ConfigError(f"psm: unknown solver {solver!r}; choose one of {sorted(SOLVERS)}")
         for label, value in (("stiffness", stiffness), ("damping", damping), ("control_rate", control_rate), ("min_energy", min_energy)):
             if not value > 0:
                 raise ConfigError(f"psm: {label} must be positive, got {value}")
+        if not 0 <= handover_fraction < 1:
+            raise ConfigError(f"psm: handover_fraction must be a fraction in [0, 1), got {handover_fraction}")
         if positivity_points < 2 or verify_points < positivity_points:
             raise ConfigError("psm: positivity_points must be >= 2 and verify_points >= positivity_points")
         self.options = dict(
@@ -69,7 +72,7 @@ class PhaseSpaceModel(TrajectoryModel):
             control_rate=float(control_rate), positivity_points=int(positivity_points), solver=solver,
             min_energy=float(min_energy), max_reversal=float(max_reversal), min_alignment=float(min_alignment),
             settle_tolerance=float(settle_tolerance), verify_points=int(verify_points),
-            map_timing_targets=bool(map_timing_targets),
+            map_timing_targets=bool(map_timing_targets), handover_fraction=float(handover_fraction),
             terminal_stiffness=None if terminal_stiffness is None else float(terminal_stiffness),
         )
         self.space: PSMSpace | None = None
@@ -480,8 +483,15 @@ class PhaseSpaceModel(TrajectoryModel):
 
     # -- reproduction -------------------------------------------------------------------
     def controller(self, start: np.ndarray, goal: np.ndarray | None = None, **plan_options: Any) -> PSMController:
-        plan = self.plan(start, goal, **plan_options)
-        return PSMController(plan, self.options["stiffness"], self.options["damping"], goal, self.options["terminal_stiffness"])
+        """The control law ``(q, qd) -> qdd`` of the plan from ``start`` to ``goal`` (joint positions [rad], (n,))."""
+        return self._controller(self.plan(start, goal, **plan_options), goal)
+
+    def _controller(self, plan: PSMPlan, goal: np.ndarray | None) -> PSMController:
+        return PSMController(
+            plan, self.options["stiffness"], self.options["damping"], goal, self.options["terminal_stiffness"],
+            handover_distance=self.options["handover_fraction"] * (plan.x_goal - plan.x_start),
+            control_rate=self.options["control_rate"],
+        )
 
     def reproduce(
         self,
@@ -494,7 +504,7 @@ class PhaseSpaceModel(TrajectoryModel):
         push: tuple[float, np.ndarray] | None = None,
     ) -> Trajectory:
         plan = self.plan(start, goal, start_velocity=start_velocity, goal_velocity=goal_velocity, constraints=constraints)
-        control = PSMController(plan, self.options["stiffness"], self.options["damping"], goal, self.options["terminal_stiffness"])
+        control = self._controller(plan, goal)
         planned = plan.duration
         n = len(self.joint_names)
         qd0 = np.zeros(n) if start_velocity is None else np.asarray(start_velocity, dtype=float)
