@@ -352,9 +352,11 @@ class RobotLimits(ConstraintSet):
             over = np.flatnonzero(np.abs(g) > limits["torque"])
             if over.size:
                 j = int(over[np.argmax(np.abs(g[over]) / limits["torque"][over])])
+                allowed = float(limits["torque"][j])
                 raise InfeasibleError(
                     f"robot_limits: {what} needs {abs(g[j]):.4g} N m of gravity torque at {robot.joint_names[j]}, "
-                    f"more than its torque limit {limits['torque'][j]:.4g} N m (with the margin) at x={x:.4g} "
+                    f"more than the {allowed:.4g} N m allowed (its torque limit {allowed / (1 - self.margin):.4g} N m "
+                    f"less the {100 * self.margin:g}% margin; short by {abs(g[j]) - allowed:.3g} N m) at x={x:.4g} "
                     f"({percent}% of the movement); no timing can meet it: raise torque_scale, lower margin, "
                     "or choose a pose the robot can hold"
                 )

@@ -26,6 +26,7 @@ __all__ = [
     "ModelFormatError",
     "SolverError",
     "InfeasibleError",
+    "ReproductionError",
     "ConfigError",
     "UnsupportedError",
     "UnsafeConfigError",
@@ -116,6 +117,14 @@ class SolverError(PsmkitError, RuntimeError):
 
 class InfeasibleError(SolverError):
     """The constraints cannot all hold; the message names the constraint sets involved."""
+
+
+class ReproductionError(PsmkitError, RuntimeError):
+    """A reproduction's rollout did not settle at its goal, or left a limit it was planned within.
+
+    A model raises it instead of returning such a trajectory; the message names
+    the joint, the value reached and the limit (or how far from the goal it ended).
+    """
 
 
 class ConfigError(PsmkitError, ValueError):

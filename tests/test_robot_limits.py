@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import psmkit
-from psmkit.errors import InfeasibleError
+from psmkit.errors import InfeasibleError, ReproductionError
 from psmkit_plugins.psm import PSMController
 from psmkit_plugins.robot_limits import KINDS, RobotLimits, limit_report
 from psmkit_plugins.robot_model import ROBOTS, JointRangeError, load_robot
@@ -186,3 +186,121 @@ def test_config_group_composes_to_a_robot_limits_set():
     constraint = psmkit.load_registry().create("constraint", spec.pop("name"), **spec)
     assert isinstance(constraint, RobotLimits)
     assert constraint.robot_for(("shoulder_abduction", "shoulder_flexion", "shoulder_int_rotation", "elbow_flexion")).name == "panda"
+
+
+# ------------------------------------------------------------------ the torque edge, checked independently
+
+def _independent_violation(trajectory, torque_scale: float = 1.0, payload_kg: float = 0.5, tolerance: float = 0.01) -> str:
+    """What of arm4's limits the rollout breaks by more than ``tolerance``, or "": Pinocchio's own
+    ``rnea`` on the shipped URDF (the payload added here as a point mass at the hand) on central
+    finite differences of q(t), not psmkit's commands or its robot model."""
+    import pinocchio as pin
+
+    from psmkit_plugins.robot_model import shipped_urdf
+
+    model = pin.buildModelFromUrdf(str(shipped_urdf("arm4.urdf")))
+    assert tuple(model.names)[1:] == trajectory.joint_names  # arm4 drives its own joints one to one
+    hand = [f for f in model.frames if f.type == pin.FrameType.BODY][-1]
+    model.inertias[hand.parentJoint] += pin.Inertia(payload_kg, np.asarray(hand.placement.translation), np.zeros((3, 3)))
+    data = model.createData()
+    dt = float(trajectory.t[1] - trajectory.t[0])
+    q = trajectory.q
+    qd = (q[2:] - q[:-2]) / (2 * dt)
+    qdd = (q[2:] - 2 * q[1:-1] + q[:-2]) / dt**2
+    tau = np.array([pin.rnea(model, data, qk, vk, ak) for qk, vk, ak in zip(q[1:-1], qd, qdd)])
+    half = 0.5 * (model.upperPositionLimit - model.lowerPositionLimit)
+    checks = {
+        "position below": (model.lowerPositionLimit - q).max(0) / half,
+        "position above": (q - model.upperPositionLimit).max(0) / half,
+        "velocity": np.abs(qd).max(0) / model.velocityLimit - 1,
+        "acceleration": np.abs(qdd).max(0) / ROBOTS["arm4"]["acceleration_limit"] - 1,
+        "torque": np.abs(tau).max(0) / (torque_scale * model.effortLimit) - 1,
+    }
+    return "; ".join(
+        f"{kind} {trajectory.joint_names[j]} by {100 * excess[j]:.2f}%"
+        for kind, excess in checks.items() for j in np.flatnonzero(excess > tolerance)
+    )
+
+
+def _settled_within_limits_or_infeasible(setup, torque_scale: float, payload_kg: float) -> str:
+    """Reproduce on arm4; "infeasible" if psmkit refuses, else "ok" after checking the rollout."""
+    robot = {"name": "arm4", "payload_kg": payload_kg}
+    try:
+        result = _reproduce(setup, robot=robot, torque_scale=torque_scale)
+    except InfeasibleError as error:
+        assert "shoulder_abduction" in str(error) and "N m" in str(error), error
+        return "infeasible"
+    _, demo, _ = setup
+    assert result.info["settled"]
+    assert np.abs(result.q[-1] - demo.q[-1]).max() < 1e-3
+    broken = _independent_violation(result, torque_scale, payload_kg)
+    assert not broken, f"torque_scale={torque_scale}, payload_kg={payload_kg}: {broken}"
+    return "ok"
+
+
+def test_torque_scale_sweep_settles_within_limits_or_refuses(setup):
+    """From the full arm down past the edge (holding the goal needs 8.54 N m; 0.4357 x 20 N m x 0.98
+    allows it): each case settles within every limit or raises InfeasibleError. The former terminal
+    law ran off to 3.13 rad, beyond the range, at 0.44."""
+    outcomes = [_settled_within_limits_or_infeasible(setup, s, 0.5) for s in (1.0, 0.44, 0.436, 0.43)]
+    assert outcomes == ["ok", "ok", "ok", "infeasible"]
+    # the independent check does catch a broken limit: the unconstrained rollout against 30 % torque
+    assert "torque shoulder_abduction" in _independent_violation(setup[2], torque_scale=0.3)
+
+
+def test_payload_sweep_settles_within_limits_or_refuses(setup):
+    outcomes = [_settled_within_limits_or_infeasible(setup, 1.0, kg) for kg in (0.0, 2.5, 2.6)]
+    assert outcomes == ["ok", "ok", "infeasible"]
+
+
+@pytest.mark.slow
+def test_wide_torque_and_payload_sweep(setup):
+    scales = [*np.round(np.linspace(1.0, 0.40, 13), 3), 0.445, 0.437, 0.4358]
+    outcomes = {("scale", s): _settled_within_limits_or_infeasible(setup, float(s), 0.5) for s in scales}
+    for kg in (1.0, 1.5, 2.0, 2.2, 2.4, 2.55, 3.0):
+        outcomes[("payload", kg)] = _settled_within_limits_or_infeasible(setup, 1.0, kg)
+    for kg in (0.8, 1.0, 1.2):
+        outcomes[("payload at 0.6", kg)] = _settled_within_limits_or_infeasible(setup, 0.6, kg)
+    assert set(outcomes.values()) == {"ok", "infeasible"}, outcomes  # the sweep spans the edge
+
+
+def test_a_rollout_that_does_not_settle_is_an_error(setup):
+    trained, demo, _ = setup
+    psm = trained.model
+    saved = psm.options["settle_tolerance"]
+    psm.options["settle_tolerance"] = 0.0  # no rollout can hold the goal within 0 rad
+    try:
+        with pytest.raises(ReproductionError, match=r"did not settle at the goal within [\d.]+ s \(planned [\d.]+ s\)"):
+            psm.reproduce(demo.q[0], demo.q[-1])
+    finally:
+        psm.options["settle_tolerance"] = saved
+
+
+def test_a_rollout_beyond_a_limit_is_an_error(setup):
+    """The verification finds a limit broken (here: a range narrowed after planning) -> error, no trajectory."""
+    trained, demo, _ = setup
+    limits = RobotLimits("arm4")
+    plan = trained.model.plan(demo.q[0], demo.q[-1], constraints=[limits])
+    peak = float(plan.path(np.linspace(plan.x_start, plan.x_goal, 200))[:, 1].max())
+
+    class NarrowedAfterPlanning(RobotLimits):
+        def verify(self, trajectory):
+            narrowed = RobotLimits({"name": "arm4", "position_limits": {"shoulder_flexion": [-0.75, peak - 0.01]}})
+            return narrowed.verify(trajectory)
+
+    with pytest.raises(ReproductionError, match=r"left the joint range of shoulder_flexion: it reached [\d.]+ rad"):
+        trained.model.reproduce(demo.q[0], demo.q[-1], constraints=[NarrowedAfterPlanning("arm4")])
+
+
+def test_the_main_job_lists_an_unsettled_reproduction_among_its_failures(setup):
+    from psmkit.experiments import _reproduce_all
+
+    trained, demo, _ = setup
+    saved = trained.model.options["settle_tolerance"]
+    trained.model.options["settle_tolerance"] = 0.0
+    try:
+        result, trajectories = _reproduce_all(trained, [demo], [], trained.model.space.transform.V[:, 0], None)
+    finally:
+        trained.model.options["settle_tolerance"] = saved
+    assert trajectories == [None] and result["n_failed"] == 1
+    assert result["failures"][0].startswith(f"{demo.name}: psm: the rollout did not settle")

@@ -10,7 +10,7 @@ import numpy as np
 
 from psmkit.convex import SOLVERS, WeightedQP
 from psmkit.demonstration import Demonstration, Trajectory, check_demonstration_set
-from psmkit.errors import ConfigError, InfeasibleError
+from psmkit.errors import ConfigError, InfeasibleError, ReproductionError
 from psmkit.interfaces import (
     Basis,
     BasisObjective,
@@ -27,10 +27,35 @@ from psmkit_plugins.psm.rows import explain_infeasible, restrict_rows, worst_pha
 from psmkit_plugins.psm.space import PSMSpace
 from psmkit_plugins.psm.weights import PSMWeightProblem
 
-__all__ = ["PhaseSpaceModel", "REST_SPEED"]
+__all__ = ["PhaseSpaceModel", "REST_SPEED", "LIMIT_TOLERANCE"]
 
 #: Below this phase speed [rad/s] a start counts as at rest (no direction constraint).
 REST_SPEED = 0.05
+
+#: A verified rollout may reach this fraction of an enforced limit (the plan keeps a margin
+#: below 1; tracking adds a little); beyond it the reproduction is an error, not a result.
+LIMIT_TOLERANCE = 1.0
+
+
+def _broken_limit(source: str, report: Any) -> str:
+    """What the rollout broke in a verification report (``LimitReport``), or "" if nothing."""
+    worst = None
+    for joint, per in report.peaks.items():
+        for kind, entry in per.items():
+            if entry["fraction"] > LIMIT_TOLERANCE and (worst is None or entry["fraction"] > worst[2]["fraction"]):
+                worst = (joint, kind, entry)
+    if worst is None:
+        return ""
+    joint, kind, entry = worst
+    if kind == "position":
+        return (
+            f"{source}: the rollout left the joint range of {joint}: it reached {entry['peak']:.4g} rad at "
+            f"t={entry['time']:.3g} s, outside [{entry['lower']:.4g}, {entry['upper']:.4g}] rad"
+        )
+    return (
+        f"{source}: the rollout broke the {kind} limit of {joint}: {abs(entry['peak']):.4g} {entry['unit']} at "
+        f"t={entry['time']:.3g} s, {100 * entry['fraction']:.1f}% of the limit {entry['limit']:.4g} {entry['unit']}"
+    )
 
 
 class PhaseSpaceModel(TrajectoryModel):
@@ -503,14 +528,29 @@ class PhaseSpaceModel(TrajectoryModel):
         constraints: Sequence[ConstraintSet] = (),
         push: tuple[float, np.ndarray] | None = None,
     ) -> Trajectory:
+        """Plan from ``start`` to ``goal`` (joint positions [rad], shape (n,)) and roll the controller out.
+
+        ``push = (time [s], velocity change (n,) [rad/s])`` applies an impulse (disturbance tests).
+
+        Raises
+        ------
+        InfeasibleError
+            If no plan meets the constraint sets (the message names the joint, the limit and
+            the part of the movement).
+        ReproductionError
+            If the rollout does not settle at the goal within ``3 x planned + 3`` s, or a
+            constraint set's verification finds a limit broken (a joint range left, a peak
+            beyond an enforced limit): such a trajectory is never returned.
+        """
         plan = self.plan(start, goal, start_velocity=start_velocity, goal_velocity=goal_velocity, constraints=constraints)
         control = self._controller(plan, goal)
         planned = plan.duration
         n = len(self.joint_names)
         qd0 = np.zeros(n) if start_velocity is None else np.asarray(start_velocity, dtype=float)
+        max_time = 3.0 * planned + 3.0
         t, q, qd, qdd, settled = rollout(
             control, np.asarray(start, dtype=float), qd0, self.options["control_rate"],
-            max_time=3.0 * planned + 3.0, settle_tolerance=self.options["settle_tolerance"], push=push,
+            max_time=max_time, settle_tolerance=self.options["settle_tolerance"], push=push,
         )
         x = q @ plan.V[:, 0]
         info = dict(plan.info)
@@ -521,15 +561,32 @@ class PhaseSpaceModel(TrajectoryModel):
         trajectory = Trajectory(t, q, qd, qdd, self.joint_names, info)
         # Constraint sets that can check a rollout (robot_limits: Pinocchio on q, qd, qdd, rnea
         # torques) verify the whole motion, terminal law included.
+        reports = {}
         for constraint in constraints:
             report = constraint.verify(trajectory)
             if report is not None:
+                reports[constraint.name] = report
                 info.setdefault("verification", {})[constraint.name] = report
                 fractions = info.setdefault("limit_fractions", {})
                 for joint, per in report.fractions.items():
                     for kind, value in per.items():
                         fractions.setdefault(joint, {})[kind] = max(value, fractions.get(joint, {}).get(kind, 0.0))
+        if not settled:
+            raise ReproductionError(self._unsettled(trajectory, control.goal, max_time, planned))
+        for name, report in reports.items():
+            broken = _broken_limit(name, report)
+            if broken:
+                raise ReproductionError(broken)
         return trajectory
+
+    def _unsettled(self, trajectory: Trajectory, goal: np.ndarray, max_time: float, planned: float) -> str:
+        error = np.abs(goal - trajectory.q[-1])
+        j = int(np.argmax(error))
+        return (
+            f"psm: the rollout did not settle at the goal within {max_time:.3g} s (planned {planned:.3g} s): "
+            f"it ended {error[j]:.3g} rad from the goal at {self.joint_names[j]}, moving at up to "
+            f"{np.abs(trajectory.qd[-1]).max():.3g} rad/s (settle_tolerance {self.options['settle_tolerance']:g} rad)"
+        )
 
     # -- model files --------------------------------------------------------------------
     def to_data(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
