@@ -508,6 +508,10 @@ class DMPModel(psmkit.TrajectoryModel):
             "canonical_phase": z,
             "settle_time": float(max(t[-1] - n_main * dt, 0.0)),
             "final_error": float(np.max(np.abs(goal - positions[-1]))),
+            # the stopping test above; a rollout may end unsettled (at tau + settle_factor tau), and is
+            # still returned: the baseline is compared as it runs (the psm raises ReproductionError)
+            "settled": bool(np.max(np.abs(goal - positions[-1])) <= self.goal_tolerance
+                            and np.max(np.abs(velocities[-1])) <= self.goal_tolerance),
             "forcing_scaling": self.forcing_scaling,
             "integrator": f"rk4 at {self.rate_hz:g} Hz",
         }

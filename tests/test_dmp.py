@@ -385,3 +385,15 @@ def test_parity_with_movement_primitives(demos, forcing_scaling, smooth_scaling)
         assert len(learned.t) == n and np.allclose(learned.t, t_mp)
         assert np.max(np.abs(same_weights.q - q_mp)) < 1e-4
         assert np.max(np.abs(learned.q - q_mp)) < 1e-3
+
+
+def test_the_rollout_says_whether_it_settled(model, demos):
+    start, goal = demos[0].q_smooth[0], demos[0].q_smooth[-1]
+    assert model.reproduce(start, goal).info["settled"] is True
+    saved = model.settle_factor
+    model.settle_factor = 0.0  # stop at tau, before the transformation system has settled on a moved goal
+    try:
+        result = model.reproduce(start, goal + 0.3)
+    finally:
+        model.settle_factor = saved
+    assert result.info["settled"] is False and result.info["final_error"] > model.goal_tolerance
