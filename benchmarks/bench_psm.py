@@ -4,6 +4,7 @@ Run from the repository root::
 
     python benchmarks/bench_psm.py               # n in {4, 7, 14, 30}, s in {6, 12, 20}
     python benchmarks/bench_psm.py --n 4 --s 6   # one case
+    python benchmarks/bench_psm.py --n 4 --s 6 --json psm.json   # and the figures as JSON
 
 For every case (n joints, s cut points, cubic lateral polynomials, the five
 Table I families with expert desired values and normalised weights) it
@@ -19,8 +20,15 @@ reports, all measured in the same run on the same matrices:
 - bare ProxQP: ``proxsuite.proxqp.sparse`` and ``dense`` set up and solved
   from the same H, g, A, b, C, l, u (median), and the ratio of psmkit's
   re-solve to the faster of the two; the objectives are checked to agree;
-- controller: time per call of ``PSMController(q, qd)`` along a rollout;
+- controller: time per call of ``PSMController(q, qd)`` along a rollout, and of
+  its NumPy reference ``ReferencePSMController`` on the same states;
 - rollout: a 3 s motion at 1 kHz (3001 steps) with :func:`psmkit_plugins.psm.rollout`.
+
+``--json PATH`` writes every figure of every case to PATH under stable keys:
+``{"cases": [{"n", "s", "plan_ms", "resolve_ms", "bare_sparse_ms", "bare_dense_ms",
+"resolve_over_bare", "controller_call_us", "reference_controller_call_us",
+"rollout_3s_ms", ...}]}`` (times in the unit their key names; a skipped case
+holds ``skipped`` and its reason).
 
 Each case runs in its own process. A case that takes more than 60 s is
 stopped and reported as skipped, with that reason; a case whose dense QP would
@@ -153,7 +161,7 @@ def run_case(n: int, s: int, repeats: int) -> dict:
     """Measure one case in this process (see the module docstring)."""
     import psmkit
     from psmkit.convex import WeightedQP
-    from psmkit_plugins.psm import PSMController, rollout
+    from psmkit_plugins.psm import PSMController, ReferencePSMController, rollout
 
     warnings.filterwarnings("ignore", message="Objective contains too many subexpressions")
     began = time.perf_counter()
@@ -223,6 +231,14 @@ def run_case(n: int, s: int, repeats: int) -> dict:
 
     per_pass, _ = median_time(evaluate_all, repeats)
     out["controller_call_us"] = 1e6 * per_pass / len(states)
+
+    def evaluate_reference():
+        evaluating = ReferencePSMController(plan, stiffness, damping, goal)
+        for q, qd in states:
+            evaluating(q, qd)
+
+    per_pass, _ = median_time(evaluate_reference, max(1, repeats // 2))
+    out["reference_controller_call_us"] = 1e6 * per_pass / len(states)
     out["rollout_3s_s"], _ = median_time(
         lambda: rollout(PSMController(plan, stiffness, damping, goal), start, rest, 1000.0, max_time=3.0, settle_tolerance=0.0),
         max(1, repeats // 2),
@@ -276,6 +292,7 @@ def main() -> None:
     parser.add_argument("--n", type=int, nargs="*", default=list(CASES_N), help="joint counts")
     parser.add_argument("--s", type=int, nargs="*", default=list(CASES_S), help="cut-point counts")
     parser.add_argument("--repeats", type=int, default=0, help="timed repeats per stage (default: by size)")
+    parser.add_argument("--json", metavar="PATH", help="write every figure of every case to PATH (stable keys)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -292,6 +309,32 @@ def main() -> None:
             print(f"n={n:2d} s={s:2d}: {status}", file=sys.stderr, flush=True)
             results.append(result)
     print_table(results)
+    if args.json:
+        with open(args.json, "w") as handle:
+            json.dump({"cases": [stable_figures(r) for r in results]}, handle, indent=1)
+
+
+#: Seconds in a case's result -> the key (in ms) it is written under by --json.
+_MILLISECONDS = {
+    "build_s": "build_ms", "first_solve_s": "first_solve_ms", "resolve_s": "resolve_ms",
+    "bare_sparse_s": "bare_sparse_ms", "bare_dense_s": "bare_dense_ms", "plan_s": "plan_ms",
+    "rollout_3s_s": "rollout_3s_ms", "train_s": "train_ms", "case_s": "case_ms",
+}
+
+
+def stable_figures(result: dict) -> dict:
+    """One case's figures under the keys ``--json`` promises (times in ms or us, as named)."""
+    out = {}
+    for key, value in result.items():
+        if key in _MILLISECONDS:
+            out[_MILLISECONDS[key]] = None if value is None else 1e3 * value
+        elif key == "ratio":
+            out["resolve_over_bare"] = value
+        elif key == "planned_duration_s":
+            out["planned_duration_s"] = value
+        else:
+            out[key] = value
+    return out
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import operator
 from collections.abc import Sequence
 
 import numpy as np
@@ -235,6 +236,7 @@ class PSMController:
         self.terminal = False
         self.profile: StoppingProfile | None = None
         self._calls_since_handover = 0
+        self._hold_goal: list[float] | None = None
         # Ending at rest, the phase feedback stalls where D sqrt(xdot^2(x)) balances the braking
         # feedforward u_F: |u_F| / (2 D^2) short of the goal. Hand over before that point (twice
         # the distance, or handover_distance if larger), so the goal is always reached.
@@ -271,10 +273,13 @@ class PSMController:
                  tuple((row[2:] * d[2:] * (d[2:] - 1) / w**2)[::-1].tolist()), self._axis[i])
                 for i, row in enumerate(joint)
             )
+            if order == 4:  # cubic lateral polynomials (the default): the coefficients flat, for explicit sums
+                polynomials = tuple((*value[::-1], *slope[::-1], *bend[::-1], axis) for value, slope, bend, axis in polynomials)
             self._segments.append((
                 float(plan.cut_points[j]), w, float(plan._U_cut[j]), float(plan.knots[j]), float(plan.knots[j + 1]),
                 polynomials,
             ))
+        self._cubic = order == 4
         self._energy_start, self._U_start = float(plan.energy_start), float(plan._U_start)
         self._x_start, self._x_goal = float(plan.x_start), float(plan.x_goal)
 
@@ -297,6 +302,16 @@ class PSMController:
             energy = speed * speed
         P, D = self.stiffness, self.damping
         out = []
+        if self._cubic:
+            t2 = tau * tau
+            t3 = t2 * tau
+            for (a0, a1, a2, a3, b0, b1, b2, c0, c1, axis), qi, qdi in zip(polynomials, q, qd):
+                dp = b0 + b1 * tau + b2 * t2 + axis
+                out.append(
+                    (c0 + c1 * tau) * energy + dp * accel
+                    + P * (axis * (x_ref + offset) + a0 + a1 * tau + a2 * t2 + a3 * t3 - qi) + D * (dp * speed - qdi)
+                )
+            return out
         for (value, slope, bend, axis), qi, qdi in zip(polynomials, q, qd):
             p = 0.0
             for coefficient in value:
@@ -337,10 +352,7 @@ class PSMController:
     def step(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
         """The command for joint positions ``q`` [rad] and speeds ``qd`` [rad/s], n floats each, as n floats [rad/s^2]."""
         if not self.terminal:
-            axis = self._axis
-            x = 0.0
-            for i in range(self._n):
-                x += q[i] * axis[i]
+            x = sum(map(operator.mul, q, self._axis))
             if x < self.handover_phase:
                 return self._phase_command(q, qd, x)
             self.terminal = True
@@ -352,7 +364,23 @@ class PSMController:
         self._calls_since_handover += 1
         if self.profile is not None and s < self.profile.duration:
             return self._profile_command(q, qd, s)
-        return self._hold(np.asarray(q, dtype=float), np.asarray(qd, dtype=float)).tolist()
+        return self._hold_floats(q, qd)
+
+    def _hold_floats(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
+        """:meth:`_hold` in plain floats (the rollout spends most of its steps holding)."""
+        if self._hold_goal is None:
+            self._hold_goal = self.goal.tolist()
+            limits = (self.terminal_velocity, self.terminal_acceleration)
+            self._hold_limits = None if limits[0] is None else [v.tolist() for v in limits]
+        K, D = self.terminal_stiffness, self.terminal_damping
+        if self._hold_limits is None:
+            return [K * (g - x) - D * v for g, x, v in zip(self._hold_goal, q, qd)]
+        gain = K / D
+        out = []
+        for g, x, v, vmax, amax in zip(self._hold_goal, q, qd, *self._hold_limits):
+            target = min(max(gain * (g - x), -vmax), vmax)  # np.clip's order: max first, then min
+            out.append(min(max(D * (target - v), -amax), amax))
+        return out
 
     def __call__(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """The command [rad/s^2], shape (n,), for ``q`` [rad] and ``qd`` [rad/s], shape (n,) each."""
@@ -425,24 +453,33 @@ def rollout(
     q = np.asarray(q0, dtype=float).tolist()
     qd = np.asarray(qd0, dtype=float).tolist()
     goal = np.asarray(controller.goal, dtype=float).tolist()
-    n = len(q)
     qs, qds, qdds = [], [], []
     settled = False
     for k in range(steps + 1):
         if k == push_step:
-            qd = [qd[i] + impulse[i] for i in range(n)]
+            qd = [v + dv for v, dv in zip(qd, impulse)]
         qdd = step(q, qd)
         qs.append(q)
         qds.append(qd)
         qdds.append(qdd)
-        if controller.terminal and max(abs(goal[i] - q[i]) for i in range(n)) < settle_tolerance and max(abs(v) for v in qd) < rest_speed:
+        if controller.terminal and _at_rest(goal, q, qd, settle_tolerance, rest_speed):
             settled = True
             break
         # in the order numpy evaluates the array update, so both paths give the same floats
-        q = [q[i] + qd[i] * dt + 0.5 * qdd[i] * dt * dt for i in range(n)]
-        qd = [qd[i] + qdd[i] * dt for i in range(n)]
+        q = [x + v * dt + 0.5 * a * dt * dt for x, v, a in zip(q, qd, qdd)]
+        qd = [v + a * dt for v, a in zip(qd, qdd)]
     t = np.arange(len(qs)) * dt
     return t, np.array(qs), np.array(qds), np.array(qdds), settled
+
+
+def _at_rest(goal: list[float], q: list[float], qd: list[float], tolerance: float, rest_speed: float) -> bool:
+    for g, x in zip(goal, q):
+        if not abs(g - x) < tolerance:
+            return False
+    for v in qd:
+        if not abs(v) < rest_speed:
+            return False
+    return True
 
 
 def _rollout_arrays(controller, q0, qd0, dt, steps, settle_tolerance, rest_speed, push_step, impulse):
