@@ -29,6 +29,12 @@ limit slows the whole motion evenly rather than making it crawl where the
 limit binds. (Left unscaled, expert timing targets under a binding limit
 make the arm crawl near the goal: durations of hours were measured.)
 
+The end of the motion needs nothing more: the PSM controller hands over to
+a stopping profile that follows the plan's own braking (2 % above it at most,
+inside the default margin), and a goal the arm cannot hold under gravity is
+refused before any QP (``InfeasibleError`` naming the joint, what holding
+needs and what the limit less the margin allows).
+
 Every reproduction is verified on the rolled-out trajectory
 (:meth:`RobotLimits.verify`): peak position (distance from the middle of
 the range over half its width), speed, acceleration and ``rnea`` torque of
@@ -392,10 +398,12 @@ class RobotLimits(ConstraintSet):
         return float(min(ratios))
 
     def terminal_limits(self, goal: np.ndarray, joint_names: Sequence[str]) -> dict[str, np.ndarray]:
-        """Speed and acceleration bounds (shape (n,) each) for the end-of-motion law at ``goal``.
+        """Speed and acceleration bounds (shape (n,) each) for the PD that holds ``goal``.
 
         The acceleration bound also keeps ``|M(goal) qdd + g(goal)|`` within
-        the torque limits (the terminal law works near rest at the goal).
+        the torque limits (the PD works near rest at the goal). The stopping
+        profile before it follows the plan's own braking, which the timing rows
+        bound, so these bounds never cut it short.
         """
         robot = self.robot_for(joint_names)
         limits = self._planning_limits(robot, None, None)
