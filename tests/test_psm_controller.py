@@ -60,18 +60,18 @@ def test_stopping_profile_continues_the_plan_and_ends_at_rest():
     np.testing.assert_allclose(profile(0.0), (1.0, speed, -deceleration), atol=1e-15)
     s = np.linspace(0.0, profile.duration, 2001)
     x, v, a = np.array([profile(float(t)) for t in s]).T
-    assert x[-1] == pytest.approx(1.0 + distance, abs=1e-12)
-    assert abs(v[-1]) < 1e-9 and abs(a[-1]) < 1e-6
+    np.testing.assert_allclose(profile(profile.duration * (1 - 1e-12)), (1.0 + distance, 0.0, 0.0), atol=1e-9)
     assert np.all(np.diff(x) >= -1e-15) and x.max() <= 1.0 + distance + 1e-12  # never past the goal
     assert np.abs(a).max() <= PROFILE_PEAK_RATIO * deceleration * (1 + 1e-12)
     assert np.abs(np.diff(a)).max() < 0.01 * deceleration  # continuous (2001 samples over 86 ms)
-    # more room than the plan's deceleration needs: still at the goal at rest, never past it
-    for room in (1.5, 4.0):
-        other = stopping_profile(room * distance, speed, -deceleration)
-        end = other(other.duration)
-        assert end[0] == pytest.approx(room * distance, abs=1e-9) and end[1:] == (0.0, 0.0)
+    # more room than the plan's deceleration needs, or none of its speed: still continuous at both
+    # ends, at the goal at rest just before the profile ends, never past it
+    for room, start_speed in ((1.5, speed), (4.0, speed), (1.0, 0.0)):
+        other = stopping_profile(room * distance, start_speed, -deceleration)
+        np.testing.assert_allclose(other(0.0), (0.0, start_speed, -deceleration), atol=1e-12)
+        np.testing.assert_allclose(other(other.duration * (1 - 1e-12)), (room * distance, 0.0, 0.0), atol=1e-9)
         t = np.linspace(0.0, other.duration, 501)
-        assert max(other(float(v))[0] for v in t) <= room * distance + 1e-9
+        assert max(other(float(v))[0] for v in t) <= room * distance + 1e-12
 
 
 def test_handover_distance_moves_the_handover_earlier(trained):

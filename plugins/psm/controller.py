@@ -35,14 +35,14 @@ PROFILE_PEAK_RATIO = 1.02
 
 
 class StoppingProfile:
-    """A phase trajectory ``x(s)`` with piecewise-linear acceleration, ``s`` [s] from the hand-over.
+    """A phase trajectory ``x(s)``, piecewise polynomial in ``s`` [s] from the hand-over.
 
-    ``pieces`` holds ``(start time, x, xdot, xddot, jerk)`` of each piece; past ``duration``
-    the profile rests at its end.
+    ``pieces`` holds ``(start time, coefficients)`` of each piece, ``x = sum c_k h^k``
+    with ``h = s - start``; past ``duration`` the profile rests at ``end``.
     """
 
-    def __init__(self, pieces: Sequence[tuple[float, float, float, float, float]], duration: float, end: float) -> None:
-        self.pieces = [tuple(float(v) for v in piece) for piece in pieces]
+    def __init__(self, pieces: Sequence[tuple[float, Sequence[float]]], duration: float, end: float) -> None:
+        self.pieces = [(float(t0), tuple(float(c) for c in coefficients)) for t0, coefficients in pieces]
         self.starts = [piece[0] for piece in self.pieces]
         self.duration = float(duration)
         self.end = float(end)
@@ -52,28 +52,26 @@ class StoppingProfile:
         if s >= self.duration:
             return self.end, 0.0, 0.0
         k = bisect.bisect_right(self.starts, s) - 1
-        t0, x, v, a, j = self.pieces[max(k, 0)]
+        t0, c = self.pieces[max(k, 0)]
         h = s - t0
-        return x + h * (v + h * (0.5 * a + h * j / 6.0)), v + h * (a + 0.5 * j * h), a + j * h
+        x = v = a = 0.0
+        for power in range(len(c) - 1, -1, -1):  # Horner's rule for x and its two derivatives
+            a = a * h + 2.0 * v
+            v = v * h + x
+            x = x * h + c[power]
+        return x, v, a
 
-    @property
-    def peak(self) -> float:
-        """Largest |phase acceleration| [rad/s^2] (at a piece boundary: acceleration is piecewise linear)."""
-        values = [abs(p[3]) for p in self.pieces]
-        return max(values) if values else 0.0
 
-
-def _integrate(x: float, v: float, a: float, pieces: Sequence[tuple[float, float]]) -> list[tuple[float, float, float, float, float]]:
-    """``(start, x, xdot, xddot, jerk)`` of consecutive ``(duration, jerk)`` pieces, and the end state."""
+def _integrate(x: float, v: float, a: float, pieces: Sequence[tuple[float, float]]) -> tuple[list[tuple[float, tuple]], float, tuple[float, float, float]]:
+    """Consecutive ``(duration, jerk)`` pieces from ``(x, v, a)``: the profile's pieces, its duration and end state."""
     out, t = [], 0.0
     for duration, jerk in pieces:
-        out.append((t, x, v, a, jerk))
+        out.append((t, (x, v, 0.5 * a, jerk / 6.0)))
         x += duration * (v + duration * (0.5 * a + duration * jerk / 6.0))
         v += duration * (a + 0.5 * jerk * duration)
         a += jerk * duration
         t += duration
-    out.append((t, x, v, a, 0.0))
-    return out
+    return out, t, (x, v, a)
 
 
 def _ramp_hold_ramp(v: float, a: float, peak: float, ramp: float) -> list[tuple[float, float]]:
@@ -111,67 +109,62 @@ def stopping_profile(distance: float, speed: float, acceleration: float, start: 
 
 
 def _ramp_profile(distance: float, speed: float, acceleration: float, peak: float, start: float) -> StoppingProfile | None:
-    def travelled(ramp: float) -> tuple[float, list]:
-        pieces = _ramp_hold_ramp(speed, acceleration, peak, ramp)
-        states = _integrate(start, speed, acceleration, pieces)
-        return states[-1][1] - start, pieces
+    def travelled(ramp: float) -> float:
+        return _integrate(start, speed, acceleration, _ramp_hold_ramp(speed, acceleration, peak, ramp))[2][0] - start
 
-    # The longest last ramp with a non-negative hold (hold falls linearly with the ramp).
+    def hold(ramp: float) -> float:
+        return _ramp_hold_ramp(speed, acceleration, peak, ramp)[1][0]
+
+    # The longest last ramp with a non-negative hold (the hold falls linearly as the ramp grows).
     high = 1.0
-    while _ramp_hold_ramp(speed, acceleration, peak, high)[1][0] > 0.0:
+    while hold(high) > 0.0:
         high *= 2.0
         if high > 1e6:
             return None
-    low, top = 0.0, high
-    for _ in range(200):
-        middle = 0.5 * (low + top)
-        if _ramp_hold_ramp(speed, acceleration, peak, middle)[1][0] >= 0.0:
-            low = middle
-        else:
-            top = middle
-    longest = low
-    if longest <= 0.0 or travelled(longest)[0] < distance:
+    longest = _bisect(lambda ramp: hold(ramp) >= 0.0, 0.0, high)
+    if longest <= 0.0 or travelled(longest) < distance:
         return None  # even the gentlest ramp stops short: too little speed for this deceleration
     # Short ramps stop early (near a constant -A, v^2 / (2 A) < distance); longer ones travel further.
-    low, top = 0.0, longest
-    for _ in range(200):
-        middle = 0.5 * (low + top)
-        if travelled(middle)[0] < distance:
+    ramp = _bisect(lambda r: travelled(r) < distance, 0.0, longest, upper=True)
+    pieces, duration, _ = _integrate(start, speed, acceleration, _ramp_hold_ramp(speed, acceleration, peak, ramp))
+    return StoppingProfile(pieces, duration, start + distance)
+
+
+def _bisect(below, low: float, high: float, upper: bool = False, rounds: int = 200) -> float:
+    """The boundary in ``[low, high]`` where ``below(t)`` turns false (its low side, or with ``upper`` its high side)."""
+    for _ in range(rounds):
+        middle = 0.5 * (low + high)
+        if below(middle):
             low = middle
         else:
-            top = middle
-    pieces = _ramp_hold_ramp(speed, acceleration, peak, top)
-    states = _integrate(start, speed, acceleration, pieces)
-    return StoppingProfile(states[:-1], states[-1][0], start + distance)
+            high = middle
+    return high if upper else low
 
 
 def _quintic_profile(distance: float, speed: float, acceleration: float, start: float) -> StoppingProfile:
-    """A quintic in time from the state to rest ``distance`` ahead, over the duration with the smallest peak."""
+    """A quintic in time from the state to rest ``distance`` ahead, over the duration with the smallest peak
+    among those that do not pass the goal."""
+    scale = distance / speed if speed > 0 else math.sqrt(distance / max(abs(acceleration), 1e-9))
     best = None
-    scale = distance / max(speed, 1e-9) if speed > 0 else math.sqrt(distance / max(abs(acceleration), 1e-9))
     for factor in np.geomspace(0.5, 8.0, 60):
         duration = float(factor * scale)
-        coefficients = _quintic(-distance, speed, acceleration, duration)
+        c = _quintic(-distance, speed, acceleration, duration)
         t = np.linspace(0.0, duration, 201)
-        position = np.polyval(coefficients[::-1], t)
-        if position.max() > 1e-9 * max(distance, 1.0):
+        if np.polyval(c[::-1], t).max() > 1e-12 * max(distance, 1.0):
             continue  # it would pass the goal
-        accel = np.polyval((coefficients[2:] * np.array([2.0, 6.0, 12.0, 20.0]))[::-1], t)
-        if best is None or np.abs(accel).max() < best[0]:
-            best = (float(np.abs(accel).max()), duration, coefficients)
+        peak = float(np.abs(np.polyval((c[2:] * np.array([2.0, 6.0, 12.0, 20.0]))[::-1], t)).max())
+        if best is None or peak < best[0]:
+            best = (peak, duration, c)
     if best is None:
-        duration = float(2.0 * scale)
+        duration = 2.0 * scale
         best = (0.0, duration, _quintic(-distance, speed, acceleration, duration))
     _, duration, c = best
-    # As cubic-in-jerk pieces do not fit a quintic, sample it: 200 linear-acceleration pieces.
-    times = np.linspace(0.0, duration, 201)
-    accel = np.polyval((c[2:] * np.array([2.0, 6.0, 12.0, 20.0]))[::-1], times)
-    pieces = [(times[k + 1] - times[k], (accel[k + 1] - accel[k]) / (times[k + 1] - times[k])) for k in range(200)]
-    states = _integrate(start, speed, acceleration, pieces)
-    return StoppingProfile(states[:-1], states[-1][0], start + distance)
+    coefficients = (start + distance + c[0], *c[1:])  # the quintic runs in (x - goal)
+    return StoppingProfile([(0.0, coefficients)], duration, start + distance)
 
 
 def _quintic(p0: float, v0: float, a0: float, duration: float) -> np.ndarray:
+    """Coefficients (ascending powers of time) of the quintic from ``(p0, v0, a0)`` to rest at 0 after ``duration``."""
     T = duration
     A = np.array([[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]])
     b = -np.array([p0 + v0 * T + 0.5 * a0 * T**2, v0 + a0 * T, a0])
