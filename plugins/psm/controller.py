@@ -267,7 +267,11 @@ class PSMController:
                 for i, row in enumerate(joint)
             )
             if order == 4:  # cubic lateral polynomials (the default): the coefficients flat, for explicit sums
-                polynomials = tuple((*value[::-1], *slope[::-1], *bend[::-1], axis) for value, slope, bend, axis in polynomials)
+                # (path a0..a3, slope with the phase axis folded in b0 + axis, b1, b2, bend c0, c1, axis)
+                polynomials = tuple(
+                    (*value[::-1], slope[-1] + axis, *slope[-2::-1], *bend[::-1], axis)
+                    for value, slope, bend, axis in polynomials
+                )
             self._segments.append((
                 float(plan.cut_points[j]), w, float(plan._U_cut[j]), float(plan.knots[j]), float(plan.knots[j + 1]),
                 polynomials,
@@ -296,15 +300,17 @@ class PSMController:
         P, D = self.stiffness, self.damping
         out = []
         if self._cubic:
+            # qdd_i = q''_i E + q'_i (u + D xdot) + P (q_p,i - q_i) - D qd_i, as one sum over
+            # scalars shared by every joint: E, E tau, alpha, alpha tau, ..., P tau^3, P x
+            alpha = accel + D * speed
             t2 = tau * tau
-            t3 = t2 * tau
-            for (a0, a1, a2, a3, b0, b1, b2, c0, c1, axis), qi, qdi in zip(polynomials, q, qd):
-                dp = b0 + b1 * tau + b2 * t2 + axis
-                out.append(
-                    (c0 + c1 * tau) * energy + dp * accel
-                    + P * (axis * (x_ref + offset) + a0 + a1 * tau + a2 * t2 + a3 * t3 - qi) + D * (dp * speed - qdi)
-                )
-            return out
+            e1, l1, l2 = energy * tau, alpha * tau, alpha * t2
+            p1, p2, p3, px = P * tau, P * t2, P * t2 * tau, P * (x_ref + offset)
+            return [
+                c0 * energy + c1 * e1 + b0 * alpha + b1 * l1 + b2 * l2
+                + a0 * P + a1 * p1 + a2 * p2 + a3 * p3 + axis * px - P * qi - D * qdi
+                for (a0, a1, a2, a3, b0, b1, b2, c0, c1, axis), qi, qdi in zip(polynomials, q, qd)
+            ]
         for (value, slope, bend, axis), qi, qdi in zip(polynomials, q, qd):
             p = 0.0
             for coefficient in value:
@@ -448,6 +454,7 @@ def rollout(
     goal = np.asarray(controller.goal, dtype=float).tolist()
     qs, qds, qdds = [], [], []
     settled = False
+    half_dt2 = 0.5 * dt * dt
     for k in range(steps + 1):
         if k == push_step:
             qd = [v + dv for v, dv in zip(qd, impulse)]
@@ -458,8 +465,7 @@ def rollout(
         if controller.terminal and _at_rest(goal, q, qd, settle_tolerance, rest_speed):
             settled = True
             break
-        # in the order numpy evaluates the array update, so both paths give the same floats
-        q = [x + v * dt + 0.5 * a * dt * dt for x, v, a in zip(q, qd, qdd)]
+        q = [x + v * dt + a * half_dt2 for x, v, a in zip(q, qd, qdd)]
         qd = [v + a * dt for v, a in zip(qd, qdd)]
     t = np.arange(len(qs)) * dt
     return t, np.array(qs), np.array(qds), np.array(qdds), settled
