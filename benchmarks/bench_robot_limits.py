@@ -80,7 +80,10 @@ def bench_rows(model, plan, robot: str, repeats: int) -> None:
     print(f"{'phases':>8} {'build [ms]':>11} {'per phase [us]':>15} {'ratio':>7}")
     for size in (50, 100, 200, 400, 800, 1600):
         grid = np.linspace(plan.x_start, plan.x_goal, size + 1)[1:]
-        context = {"model": model, "grid": grid, "path": plan.joint_path, "phase_axes": plan.V}
+        context = {
+            "model": model, "grid": grid, "path": plan.joint_path, "phase_axes": plan.V,
+            "x_range": (plan.x_start, plan.x_goal), "start_energy": plan.energy_start,
+        }
         elapsed = median_time(lambda c=context: torque_only.build(plan.space, c), repeats)
         base = base or elapsed
         print(f"{size:>8} {1e3 * elapsed:>11.2f} {1e6 * elapsed / size:>15.1f} {elapsed / base:>7.2f}")
