@@ -67,3 +67,13 @@ def test_the_lp_solver_banner_is_hidden_unless_asked_for(shown, expected):
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=environment, timeout=300)
     assert done.returncode == 0, done.stderr
     assert ("HiGHS" in done.stdout + done.stderr) is expected
+
+
+def test_train_shows_where_the_reproduction_and_the_grading_weights_come_from(tmp_path, capsys):
+    assert main(["train", "dataset.people=0", f"hydra.run.dir={tmp_path.as_posix()}"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "reproduction weights │ 55 bases, learner trajectory_matching" in out
+    assert "grading weights │ consistency" in out and "learned by psm_penalty" in out
+    trained = psmkit.load_model(tmp_path / "model")
+    assert trained.weights.learner == "trajectory_matching"  # saved with the model
+    assert trained.evaluator.grading_weights().startswith("consistency")
