@@ -77,7 +77,6 @@ class PSMSpace(CharacteristicSpace):
         self._interior = self.cut_points[1:-1].copy()
         self._powers = np.arange(self.order)
         self._start_rows: tuple[float, np.ndarray] | None = None
-        self._size = (self.n_timing, self.n_params)
         # per derivative (position, direction, curvature): the monomials' factors and exponents
         powers = np.arange(self.order)
         self._monomials = []
@@ -159,53 +158,70 @@ class PSMSpace(CharacteristicSpace):
 
     # -- linear maps ------------------------------------------------------------------
     def _effort_rows(self, x: np.ndarray) -> np.ndarray:
+        """Rows of u(x) on the timing columns only, shape (m, S + 1)."""
         segment, tau = self.locate(x)
-        rows = np.zeros((x.size, self.n_params))
+        rows = np.zeros((x.size, self.n_timing))
         rows[np.arange(x.size), segment] = 1.0 - tau
         rows[np.arange(x.size), segment + 1] += tau
         return rows
 
     def _integral_rows(self, x: np.ndarray) -> np.ndarray:
-        """Rows of U(x) = integral from c_0 to x of u (extrapolated linearly)."""
+        """Rows of U(x) = integral from c_0 to x of u (extrapolated linearly), on the timing
+        columns only, shape (m, S + 1)."""
         segment, tau = self.locate(x)
-        n_timing, n_params = self._size
-        rows = np.zeros((x.size, n_params))
-        rows[:, :n_timing] = self._cut_integrals[segment]
+        rows = self._cut_integrals[segment]  # fancy indexing: a copy
         width = self._widths[segment]
         every = np.arange(x.size)
         rows[every, segment] += width * (tau - 0.5 * tau * tau)
         rows[every, segment + 1] += width * 0.5 * tau * tau
         return rows
 
-    def model_map(self, characteristic: str, dim: int | None, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def compact_map(
+        self, characteristic: str, dim: int | None, x: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`model_map` as its nonzero columns: ``(columns, values, b)``.
+
+        Row ``i`` of the map is ``values[i]`` at ``columns[i]`` (shapes (m, w), w = S + 1
+        for effort and kinetic energy, ``order`` for the lateral characteristics) and zero
+        elsewhere; ``b`` has shape (m,). A row touches the timing block or one segment of
+        one lateral dimension only, so large models assemble sparse QPs from this without
+        ever holding an (m, P) array (``model_map`` scatters it into one).
+        """
         x = np.asarray(x, dtype=float)
         if x.ndim != 1:
             x = x.reshape(-1)
-        if characteristic == "effort":
-            return self._effort_rows(x), np.zeros(x.size)
-        if characteristic == "kinetic_energy":
+        if characteristic in ("effort", "kinetic_energy"):
+            columns = np.broadcast_to(np.arange(self.n_timing), (x.size, self.n_timing))
+            if characteristic == "effort":
+                return columns, self._effort_rows(x), np.zeros(x.size)
             context = self._require_context()
             # U(x_start) once per context (a bound copy starts from its parent's cache: keyed)
             cached = self._start_rows
             if cached is None or cached[0] != context.x_start:
                 cached = (context.x_start, self._integral_rows(np.array([context.x_start]))[0])
                 self._start_rows = cached
-            return 2.0 * (self._integral_rows(x) - cached[1]), np.full(x.size, context.energy_start)
+            return columns, 2.0 * (self._integral_rows(x) - cached[1]), np.full(x.size, context.energy_start)
         derivative = {"position": 0, "direction": 1, "curvature": 2}.get(characteristic)
         if derivative is None:
             raise ConfigError(f"the psm has no characteristic {characteristic!r}; known: {sorted(CHARACTERISTICS)}")
         if dim is None or not 0 <= dim < self.n_lateral:
             raise ConfigError(f"characteristic {characteristic!r} needs a lateral dimension in 0..{self.n_lateral - 1}")
         segment, tau = self.locate(x)
-        n_timing, n_params = self._size
-        rows = np.zeros((x.size, n_params))
         factor, exponents = self._monomials[derivative]
-        columns = n_timing + (dim * self._widths.size + segment)[:, None] * self.order + self._powers
+        columns = self.n_timing + (dim * self._widths.size + segment)[:, None] * self.order + self._powers
         values = factor * tau[:, None] ** exponents
         if derivative:
             values /= (self._widths[segment] ** derivative)[:, None]
-        rows[np.arange(x.size)[:, None], columns] = values
-        return rows, np.zeros(x.size)
+        return columns, values, np.zeros(x.size)
+
+    def model_map(self, characteristic: str, dim: int | None, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        columns, values, b = self.compact_map(characteristic, dim, x)
+        rows = np.zeros((b.size, self.n_params))
+        if columns.shape[1] == self.n_timing and characteristic in ("effort", "kinetic_energy"):
+            rows[:, : self.n_timing] = values
+        else:
+            rows[np.arange(b.size)[:, None], columns] = values
+        return rows, b
 
     # -- expert side ------------------------------------------------------------------
     def profile(self, demo: Demonstration) -> PhaseProfile:
