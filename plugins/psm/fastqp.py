@@ -209,6 +209,11 @@ class FastQP:
         take up to this many primal-dual active-set steps (one small KKT solve
         each); the result is used only when every KKT condition holds, which
         certifies the exact optimum. Otherwise ProxQP, warm-started. 0: always ProxQP.
+    stacked : (M, r, row_basis, K), optional
+        The terms already stacked, instead of ``terms`` (pass ``[]``): M shape (m, P)
+        (dense or sparse), r shape (m,), row_basis shape (m,) the basis of each row
+        (non-decreasing: each basis' rows together) and K the number of bases. The
+        planner assembles M sparse from the characteristic maps this way.
     """
 
     def __init__(
@@ -221,6 +226,7 @@ class FastQP:
         eps_abs: float = 1e-9,
         polish: bool = True,
         active_set_steps: int = 8,
+        stacked: tuple[np.ndarray | sp.spmatrix, np.ndarray, np.ndarray, int] | None = None,
     ) -> None:
         self.active_set_steps = int(active_set_steps)
         self.n_params = int(n_params)
@@ -228,6 +234,51 @@ class FastQP:
         self.context = context
         self.eps_abs = float(eps_abs)
         self.constraint_sets = list(constraints)
+        if stacked is not None:
+            # (M, r, row_basis) already stacked by the caller (the planner assembles them
+            # sparse from the characteristic maps, never as one dense (m_k, P) array per basis)
+            M, r, row_basis, n_bases = stacked
+            if M.shape[1] != self.n_params or M.shape[0] != r.size or row_basis.shape != r.shape:
+                raise ConfigError(f"stacked terms of shape {M.shape}, {r.shape}, {row_basis.shape} for {self.n_params} parameters")
+            if row_basis.size and np.any(np.diff(row_basis) < 0):
+                raise ConfigError("stacked terms must list each basis' rows together, in basis order")
+            # the same storage as from terms: dense up to DENSE_LIMIT parameters, sparse beyond
+            if self.n_params <= DENSE_LIMIT:
+                self.M = M.toarray() if sp.issparse(M) else np.asarray(M, dtype=float)
+            else:
+                self.M = sp.csr_matrix(M)
+            self.r = np.asarray(r, dtype=float)
+            self.row_basis = np.asarray(row_basis, dtype=int)
+            self.n_bases = int(n_bases)
+            if row_basis.size and not 0 <= row_basis[0] <= row_basis[-1] < self.n_bases:
+                raise ConfigError(f"stacked rows name bases outside 0..{self.n_bases - 1}")
+        else:
+            self._stack_terms(terms)
+        squares = self.M.multiply(self.M) if sp.issparse(self.M) else self.M**2
+        column_norms = np.asarray(squares.sum(axis=0)).ravel()
+        self.rho = REGULARISATION * max(float(column_norms.mean()) if column_norms.size else 0.0, 1e-12)
+        filled = [c for c in self.constraint_sets if c.A.shape[0]]
+        if any(sp.issparse(c.A) for c in filled) and self.n_params > DENSE_LIMIT:
+            # kept sparse: the structural rows of a large model are mostly zeros
+            A = sp.vstack([sp.csr_matrix(c.A) for c in filled], format="csr")
+        else:
+            with_rows = [c.A.toarray() if sp.issparse(c.A) else np.asarray(c.A, dtype=float) for c in filled]
+            A = (with_rows[0] if len(with_rows) == 1 else np.vstack(with_rows)) if with_rows else np.zeros((0, self.n_params))
+        lower = np.concatenate([c.lower for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
+        upper = np.concatenate([c.upper for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
+        labels = [label for c in self.constraint_sets for label in c.labels]
+        with one_blas_thread():
+            self.blocks = self._split(A, lower, upper, labels, decouple)
+            self._groups, self._inequality_blocks, self._infeasible = self._null_space_groups()
+        self._solvers: list[object | None] = [None] * len(self.blocks)
+        self._last: tuple[np.ndarray, list] | None = None
+        self.solves = 0
+        self.last_solve_time = 0.0
+        self.proxqp_solves = 0
+        self.active_set_hits = 0
+
+    def _stack_terms(self, terms: Sequence[tuple[np.ndarray, np.ndarray]]) -> None:
+        """M, r and row_basis from per-basis terms."""
         for k, (L, _) in enumerate(terms):
             if L.shape[1] != self.n_params:
                 raise ConfigError(f"basis term {k} has {L.shape[1]} columns, expected {self.n_params}")
@@ -260,23 +311,6 @@ class FastQP:
             )
         self.r = np.concatenate([np.asarray(r, dtype=float) for _, r in terms]) if terms else np.zeros(0)
         self.row_basis = np.repeat(np.arange(self.n_bases), [L.shape[0] for L, _ in terms]).astype(int)
-        squares = self.M.multiply(self.M) if sp.issparse(self.M) else self.M**2
-        column_norms = np.asarray(squares.sum(axis=0)).ravel()
-        self.rho = REGULARISATION * max(float(column_norms.mean()) if column_norms.size else 0.0, 1e-12)
-        with_rows = [c.A.toarray() if sp.issparse(c.A) else np.asarray(c.A, dtype=float) for c in self.constraint_sets if c.A.shape[0]]
-        A = (with_rows[0] if len(with_rows) == 1 else np.vstack(with_rows)) if with_rows else np.zeros((0, self.n_params))
-        lower = np.concatenate([c.lower for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
-        upper = np.concatenate([c.upper for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
-        labels = [label for c in self.constraint_sets for label in c.labels]
-        with one_blas_thread():
-            self.blocks = self._split(A, lower, upper, labels, decouple)
-            self._groups, self._inequality_blocks, self._infeasible = self._null_space_groups()
-        self._solvers: list[object | None] = [None] * len(self.blocks)
-        self._last: tuple[np.ndarray, list] | None = None
-        self.solves = 0
-        self.last_solve_time = 0.0
-        self.proxqp_solves = 0
-        self.active_set_hits = 0
 
     @classmethod
     def from_weighted_qp(cls, qp: object, decouple: bool = True) -> FastQP:
@@ -313,10 +347,16 @@ class FastQP:
             basis_rows[filled] = label[csr.indices[csr.indptr[:-1][filled]]]
         else:
             basis_rows = np.where(pattern.any(axis=1), label[np.argmax(pattern, axis=1)], -1)
-        constraint_rows = (
-            np.where(constraint_pattern.any(axis=1), label[np.argmax(constraint_pattern, axis=1)], -1)
-            if A.shape[0] else np.zeros(0, dtype=int)
-        )
+        if sp.issparse(constraint_pattern):
+            held = constraint_pattern.tocsr()
+            has = np.diff(held.indptr) > 0
+            constraint_rows = np.full(held.shape[0], -1)
+            constraint_rows[has] = label[held.indices[held.indptr[:-1][has]]]
+        else:
+            constraint_rows = (
+                np.where(constraint_pattern.any(axis=1), label[np.argmax(constraint_pattern, axis=1)], -1)
+                if A.shape[0] else np.zeros(0, dtype=int)
+            )
         blocks = []
         for c in np.unique(label):
             columns = np.flatnonzero(label == c)
@@ -352,9 +392,9 @@ class FastQP:
                     columns=columns,
                     rows=touched,
                     M=sub,
-                    A_eq=A[np.ix_(eq_rows, columns)],
+                    A_eq=A[eq_rows][:, columns].toarray() if sp.issparse(A) else A[np.ix_(eq_rows, columns)],
                     b_eq=lower[eq_rows],
-                    C=A[np.ix_(in_rows, columns)],
+                    C=A[in_rows][:, columns].toarray() if sp.issparse(A) else A[np.ix_(in_rows, columns)],
                     lower=np.clip(lower[in_rows], -_INFINITE, _INFINITE),
                     upper=np.clip(upper[in_rows], -_INFINITE, _INFINITE),
                     labels=[labels[i] for i in in_rows],
