@@ -12,7 +12,8 @@ Tikhonov term: zero weights, or segments the context never visits, would
 otherwise leave the Hessian singular.
 
 Solvers: ``proxqp`` (default), ``osqp`` and ``clarabel``, with tight
-tolerances so that they agree. ``proxqp`` goes through :class:`ProxQPSolver`,
+tolerances so that they agree (``proxqp_cvxpy`` is ``proxqp`` here; the two names
+differ for the PSM's planner, which solves ``proxqp`` QPs without CVXPY). ``proxqp`` goes through :class:`ProxQPSolver`,
 which applies every proxsuite setting it is given (cvxpy's own PROXQP
 interface passes only a few and ignores the rest silently, which left the
 primal-infeasibility threshold at proxsuite's 1e-4: PSM timing rows of that
@@ -90,11 +91,13 @@ def _osqp_polish_key() -> str:
 #: Solver names accepted in configs, with the CVXPY solver and the options that make them agree.
 #: ProxQP's and OSQP's infeasibility thresholds default to 1e-4, the size of the PSM's
 #: ``xdot^2 >= eps`` rows: with them, feasible PSM QPs came back "infeasible" or "unbounded".
+#: ``proxqp_cvxpy`` is the same ProxQP through CVXPY: a model planning with ``solver="proxqp"``
+#: solves its QPs with proxsuite directly (``psmkit_plugins.psm.fastqp``), ``proxqp_cvxpy``
+#: keeps the CVXPY model, the reference the fast path is tested against.
+_PROXQP_OPTIONS = {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 100000, "eps_primal_inf": 1e-10, "eps_dual_inf": 1e-10}
 SOLVERS: dict[str, tuple[str | PROXQP, dict]] = {
-    "proxqp": (
-        ProxQPSolver(),
-        {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 100000, "eps_primal_inf": 1e-10, "eps_dual_inf": 1e-10},
-    ),
+    "proxqp": (ProxQPSolver(), dict(_PROXQP_OPTIONS)),
+    "proxqp_cvxpy": (ProxQPSolver(), dict(_PROXQP_OPTIONS)),
     "osqp": (
         "OSQP",
         {

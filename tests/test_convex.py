@@ -106,7 +106,7 @@ def test_infeasible_constraints_raise_naming_the_sets_and_context(small_problem,
 
 def test_bad_solver_weights_and_options_are_refused(small_problem):
     P, terms, equality = small_problem
-    with pytest.raises(ConfigError, match=r"unknown QP solver 'gurobi'; choose one of \['clarabel', 'osqp', 'proxqp'\]"):
+    with pytest.raises(ConfigError, match=r"unknown QP solver 'gurobi'; choose one of \['clarabel', 'osqp', 'proxqp', 'proxqp_cvxpy'\]"):
         WeightedQP(terms, [equality], P, solver="gurobi")
     qp = WeightedQP(terms, [equality], P)
     with pytest.raises(ConfigError, match="weights must be 2 finite nonnegative numbers"):

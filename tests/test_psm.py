@@ -315,7 +315,7 @@ def test_a_goal_behind_the_start_is_infeasible(trained):
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        ({"solver": "gurobi"}, r"psm: unknown solver 'gurobi'; choose one of \['clarabel', 'osqp', 'proxqp'\]"),
+        ({"solver": "gurobi"}, r"psm: unknown solver 'gurobi'; choose one of \['clarabel', 'osqp', 'proxqp', 'proxqp_cvxpy'\]"),
         ({"stiffness": 0.0}, "psm: stiffness must be positive, got 0.0"),
         ({"damping": -1.0}, "psm: damping must be positive"),
         ({"control_rate": 0.0}, "psm: control_rate must be positive"),

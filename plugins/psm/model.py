@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
 from psmkit.convex import SOLVERS, WeightedQP
 from psmkit.demonstration import Demonstration, Trajectory, check_demonstration_set
@@ -22,7 +24,9 @@ from psmkit.interfaces import (
 )
 from psmkit.phase import PhaseTransform
 from psmkit_plugins.psm.controller import PSMController, rollout
+from psmkit_plugins.psm.fastqp import FastQP
 from psmkit_plugins.psm.plan import PSMPlan
+from psmkit_plugins.psm.planqp import assemble_rows, energy_floor, stacked_terms
 from psmkit_plugins.psm.rows import explain_infeasible, restrict_rows, worst_phases
 from psmkit_plugins.psm.space import PSMSpace
 from psmkit_plugins.psm.weights import PSMWeightProblem
@@ -195,73 +199,95 @@ class PhaseSpaceModel(TrajectoryModel):
         goal: np.ndarray | None,
         goal_velocity: np.ndarray | None,
         positivity: np.ndarray,
+        *,
+        sparse: bool = False,
     ) -> LinearConstraints:
-        """C2 continuity, start (and goal) state and ``xdot^2 >= min_energy`` at the phases ``positivity``."""
+        """C2 continuity, start (and goal) state and ``xdot^2 >= min_energy`` at the phases ``positivity``.
+
+        Rows, in order: continuity (per lateral dimension, cut and derivative), start
+        position and direction per dimension, goal position, goal phase speed, the
+        energy floor at ``positivity`` (shape (m,)), ``u > 0`` at a start at rest. ``A`` is
+        dense, or CSR with ``sparse=True`` (the planner's large models: the rows are mostly zeros).
+        """
         context = space.context
         P, S, order = space.n_params, space.n_segments, space.order
-        rows, lower, upper, labels, phases = [], [], [], [], []
+        names = space.dimension_names
+        # Each row as its nonzero columns (see PSMSpace.compact_map), assembled once at the end.
+        pieces, lower, upper, labels, phases = [], [], [], [], []
+        count = 0
 
-        def add(row: np.ndarray, low: float, high: float, label: str, phase: float = np.nan) -> None:
-            rows.append(row)
-            lower.append(low)
-            upper.append(high)
-            labels.append(label)
-            phases.append(phase)
+        def add(columns: np.ndarray, values: np.ndarray, low: np.ndarray, high: np.ndarray, label: list[str], phase=None) -> None:
+            nonlocal count
+            m = values.shape[0]
+            pieces.append((np.arange(count, count + m)[:, None], columns, values))
+            lower.append(np.broadcast_to(low, (m,)))
+            upper.append(np.broadcast_to(high, (m,)))
+            labels.extend(label)
+            phases.append(np.full(m, np.nan) if phase is None else phase)
+            count += m
 
         derivatives = min(order - 1, 2)
         widths = np.diff(space.cut_points)
-        for dim in range(space.n_lateral):
-            for j in range(S - 1):
-                for derivative in range(derivatives + 1):
-                    row = np.zeros(P)
-                    d = np.arange(order)
-                    factor = np.ones(order)
-                    for k in range(derivative):
-                        factor = factor * np.maximum(d - k, 0)
-                    row[space.lateral_index(dim, j)] = factor / widths[j] ** derivative
-                    at_zero = np.where(d == derivative, factor, 0.0) / widths[j + 1] ** derivative
-                    row[space.lateral_index(dim, j + 1)] -= at_zero
-                    add(row, 0.0, 0.0, f"continuity d{derivative} {space.dimension_names[dim]} at cut {j + 1}")
+        if S > 1:
+            # value, slope and curvature of segment j at tau = 1 equal those of j + 1 at tau = 0
+            d = np.arange(order)
+            factors = []
+            for derivative in range(derivatives + 1):
+                factor = np.ones(order)
+                for k in range(derivative):
+                    factor = factor * np.maximum(d - k, 0)
+                factors.append(factor)
+            factors = np.array(factors)  # (D, order)
+            at_zero = np.where(d[None, :] == np.arange(derivatives + 1)[:, None], factors, 0.0)
+            power = np.arange(derivatives + 1)[None, :, None]
+            left = factors[None] / widths[: S - 1, None, None] ** power  # (S - 1, D, order)
+            right = -at_zero[None] / widths[1:, None, None] ** power
+            D = derivatives + 1
+            for dim in range(space.n_lateral):
+                first = space.lateral_index(dim, 0).start + order * np.arange(S - 1)  # (S - 1,)
+                columns = first[:, None, None] + np.concatenate([d, d + order])[None, None, :]
+                columns = np.broadcast_to(columns, (S - 1, D, 2 * order)).reshape(-1, 2 * order)
+                values = np.concatenate([left, right], axis=2).reshape(-1, 2 * order)
+                label = [
+                    f"continuity d{derivative} {names[dim]} at cut {j + 1}" for j in range(S - 1) for derivative in range(D)
+                ]
+                add(columns, values, np.zeros(1), np.zeros(1), label)
         start_phase = space.transform.to_phase(start)
         velocity_phase = space.transform.to_phase(start_velocity)
         x0 = np.array([context.x_start])
         for dim in range(space.n_lateral):
-            A, _ = space.model_map("position", dim, x0)
-            add(A[0], start_phase[dim + 1], start_phase[dim + 1], f"start position {space.dimension_names[dim]}")
+            columns, values, _ = space.compact_map("position", dim, x0)
+            add(columns, values, start_phase[dim + 1 : dim + 2], start_phase[dim + 1 : dim + 2], [f"start position {names[dim]}"])
             if velocity_phase[0] > REST_SPEED:
-                A, _ = space.model_map("direction", dim, x0)
-                slope = velocity_phase[dim + 1] / velocity_phase[0]
-                add(A[0], slope, slope, f"start velocity {space.dimension_names[dim]}")
+                columns, values, _ = space.compact_map("direction", dim, x0)
+                slope = np.array([velocity_phase[dim + 1] / velocity_phase[0]])
+                add(columns, values, slope, slope, [f"start velocity {names[dim]}"])
         xF = np.array([context.x_goal])
         if goal is not None:
             goal_phase = space.transform.to_phase(goal)
             for dim in range(space.n_lateral):
-                A, _ = space.model_map("position", dim, xF)
-                add(A[0], goal_phase[dim + 1], goal_phase[dim + 1], f"goal position {space.dimension_names[dim]}")
+                columns, values, _ = space.compact_map("position", dim, xF)
+                add(columns, values, goal_phase[dim + 1 : dim + 2], goal_phase[dim + 1 : dim + 2], [f"goal position {names[dim]}"])
+        goal_energy = None
         if goal_velocity is not None:
-            goal_velocity_phase = space.transform.to_phase(goal_velocity)
-            A, b = space.model_map("kinetic_energy", None, xF)
-            target = max(goal_velocity_phase[0], 0.0) ** 2
-            add(A[0], target - b[0], target - b[0], "goal phase speed")
-        eps = self.options["min_energy"]
-        floor = np.full(positivity.shape, eps)
-        if context.energy_start < eps:
-            # A start at rest: with u(x_I) >= eps, xdot^2 can only rise as E_I + 2 eps (x - x_I), so
-            # xdot^2 >= eps cannot hold arbitrarily close to x_I (a finer grid would always fail).
-            floor = np.minimum(floor, context.energy_start + 2.0 * eps * (positivity - context.x_start))
-        if goal_velocity is not None and max(space.transform.to_phase(goal_velocity)[0], 0.0) ** 2 < eps:
-            # Ending at rest: xdot^2 falls to the goal value, at least as steeply as u = -eps makes it.
             goal_energy = max(space.transform.to_phase(goal_velocity)[0], 0.0) ** 2
-            positivity = positivity[positivity < context.x_goal - 1e-9 * max(1.0, abs(context.x_goal))]
-            floor = np.minimum(floor[: positivity.size], goal_energy + 2.0 * eps * (context.x_goal - positivity))
-        A, b = space.model_map("kinetic_energy", None, positivity)
-        for row, offset, xk, low in zip(A, b, positivity, floor):
-            add(row, low - offset, np.inf, f"xdot^2 >= {low:.3g} at x={xk:.6g}", xk)
-        if context.energy_start < eps:
-            A, _ = space.model_map("effort", None, x0)
-            add(A[0], eps, np.inf, "u > 0 at a start at rest")
+            columns, values, b = space.compact_map("kinetic_energy", None, xF)
+            add(columns, values, goal_energy - b, goal_energy - b, ["goal phase speed"])
+        positivity, floor = energy_floor(
+            context.x_start, context.x_goal, context.energy_start, self.options["min_energy"],
+            np.asarray(positivity, dtype=float), goal_energy,
+        )
+        columns, values, b = space.compact_map("kinetic_energy", None, positivity)
+        add(
+            columns, values, floor - b, np.full(positivity.size, np.inf),
+            [f"xdot^2 >= {low:.3g} at x={xk:.6g}" for xk, low in zip(positivity, floor)], positivity,
+        )
+        if context.energy_start < self.options["min_energy"]:
+            columns, values, _ = space.compact_map("effort", None, x0)
+            add(columns, values, np.array([self.options["min_energy"]]), np.array([np.inf]), ["u > 0 at a start at rest"])
         return LinearConstraints(
-            np.array(rows).reshape(-1, P), np.array(lower), np.array(upper), labels, "structural", np.array(phases)
+            assemble_rows(pieces, count, P, sparse), np.concatenate(lower).astype(float),
+            np.concatenate(upper).astype(float), labels, "structural", np.concatenate(phases),
         )
 
     def phase_grid(self, space: PSMSpace, per_segment: int) -> np.ndarray:
@@ -277,20 +303,14 @@ class PhaseSpaceModel(TrajectoryModel):
 
     def terms(self, space: PSMSpace) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[int]]:
         """(L, r) of every model-side basis in this context, from its family's ``model_quadratic``,
-        and their indices."""
-        out, index = [], []
-        for k, basis in enumerate(self.bases):
-            if not basis.model_side:
-                continue
-            family = self._family_of(k)
-            quadratic = family.model_quadratic(basis, space)
-            if quadratic is None:
-                raise ConfigError(
-                    f"objective {family.name!r} gave no model_quadratic for its model-side basis {basis.name!r}"
-                )
-            out.append(quadratic)
-            index.append(k)
-        return out, index
+        and their indices. L has shape (m_k, P) (dense), r shape (m_k,).
+
+        The bases of families with the default ``model_quadratic`` come from one map per
+        characteristic and dimension (:func:`~psmkit_plugins.psm.planqp.stacked_terms`,
+        the same rows); the L are views of one stacked array.
+        """
+        stacked = stacked_terms(self, space, sparse=False)
+        return stacked.split(), stacked.index.tolist()
 
     def plan(
         self,
@@ -407,44 +427,59 @@ class PhaseSpaceModel(TrajectoryModel):
         at phases where the fine-grid check found them violated (a few per failing
         run, see :func:`worst_phases`): a cutting-plane scheme, exact for these
         convex rows, that keeps the QP small when few limits bind.
+
+        With ``solver="proxqp"`` (the default) each QP is solved by
+        :class:`~psmkit_plugins.psm.fastqp.FastQP` from the terms stacked once per call
+        (one KKT solve per lateral block, active-set steps or ProxQP directly on the
+        timing block); any other solver goes through the CVXPY model
+        (:class:`~psmkit.convex.WeightedQP`, the reference; ``proxqp_cvxpy`` is ProxQP there).
         Returns the full parameter vector, the QP solution and the rows used.
         """
         space = bound
         P = space.n_params
-        terms, index = self.terms(bound)
+        fast = self.options["solver"] == "proxqp"
+        stacked = stacked_terms(self, bound)
         free = np.arange(P)
-        weights = weight_values[index]
+        weights = weight_values[stacked.index]
         if fixed is not None:
             # The small QP over the free block: one stacked term with the weights folded in
             # (no re-solve with new weights happens here, and CVXPY compiles one term fast).
             columns, values = fixed
             free = np.setdiff1d(free, columns)
-            root = np.sqrt(weights)
-            L = np.vstack([w * L[:, free] for w, (L, _) in zip(root, terms)])
-            r = np.concatenate([w * (r - L_[:, columns] @ values) for w, (L_, r) in zip(root, terms)])
-            terms, weights = [(L, r)], np.ones(1)
+            stacked = stacked.folded(weights, free, columns, values)
+            weights = np.ones(1)
+        terms = None if fast else stacked.split()
+        # sparse structural rows only where nothing densifies them again (restrict_rows does)
+        sparse = fast and fixed is None and sp.issparse(stacked.M)
         per_segment = self.options["positivity_points"]
+        fine = self.phase_grid(bound, self.options["verify_points"])
+        plain = [c for c in constraints if not c.needs_path]
         extra = np.zeros(0)
         lazy = np.zeros(0)
         for _round in range(8):
             grid = np.unique(np.concatenate([self.phase_grid(bound, per_segment), extra]))
-            structural = self.structural_constraints(bound, *states, grid)
+            structural = self.structural_constraints(bound, *states, grid, sparse=sparse)
             sets = [structural] + [
                 c.build(bound, {**context, "grid": lazy if c.needs_path else grid})
                 for c in constraints
             ]
             blocks = sets if fixed is None else [restrict_rows(b, free, *fixed) for b in sets]
-            qp = WeightedQP(terms, blocks, free.size, self.options["solver"], context_text)
             try:
+                if fast:
+                    qp = FastQP(
+                        [], blocks, free.size, context_text,
+                        stacked=(stacked.M, stacked.r, stacked.row_basis, stacked.n_bases),
+                    )
+                else:
+                    qp = WeightedQP(terms, blocks, free.size, self.options["solver"], context_text)
                 solution = qp.solve(weights)
             except InfeasibleError as error:
-                raise explain_infeasible(blocks[:1], blocks[1:], free.size, error) from error
+                dense = [replace(b, A=b.A.toarray()) if sp.issparse(b.A) else b for b in blocks]
+                raise explain_infeasible(dense[:1], dense[1:], free.size, error) from error
             p = solution.p if fixed is None else np.zeros(P)
             if fixed is not None:
                 p[free] = solution.p
                 p[fixed[0]] = fixed[1]
-            fine = self.phase_grid(bound, self.options["verify_points"])
-            plain = [c for c in constraints if not c.needs_path]
             violated = self._violations(bound, p, fine, *states, plain, context)
             cuts = worst_phases(
                 [c.build(bound, {**context, "grid": fine}) for c in constraints if c.needs_path], p, fine
@@ -456,11 +491,23 @@ class PhaseSpaceModel(TrajectoryModel):
         raise InfeasibleError(f"grid constraints still fail between grid points after refinement ({context_text})")
 
     def _violations(self, space, p, fine, start, start_velocity, goal, goal_velocity, constraints, context=None) -> np.ndarray:
-        structural = self.structural_constraints(space, start, start_velocity, goal, goal_velocity, fine)
+        """Fine-grid phases (shape (k,), sorted) where ``p`` breaks a phase-tied row: the
+        structural ``xdot^2`` floor or a row of ``constraints`` built on ``fine``."""
         context = {"model": self} if context is None else context
-        sets = [structural] + [c.build(space, {**context, "grid": fine}) for c in constraints]
         bad = []
-        for block in sets:
+        # Of the structural rows only the energy floor is tied to phases (the others are
+        # equalities the solve holds): evaluated on the timing columns, no (m, P) rows built.
+        goal_energy = None if goal_velocity is None else max(space.transform.to_phase(goal_velocity)[0], 0.0) ** 2
+        state = space.context
+        phases, floor = energy_floor(
+            state.x_start, state.x_goal, state.energy_start, self.options["min_energy"], np.asarray(fine, dtype=float), goal_energy
+        )
+        columns, values, b = space.compact_map("kinetic_energy", None, phases)
+        energy = values @ p[columns[0]] if phases.size else np.zeros(0)
+        lower = floor - b
+        below = energy < lower - 1e-6 * np.maximum(1.0, np.abs(lower))
+        bad.extend(phases[below].tolist())  # these phases are fine-grid points
+        for block in [c.build(space, {**context, "grid": fine}) for c in constraints]:
             if not block.A.shape[0]:
                 continue
             value = block.A @ p
