@@ -214,6 +214,10 @@ class FastQP:
         (dense or sparse), r shape (m,), row_basis shape (m,) the basis of each row
         (non-decreasing: each basis' rows together) and K the number of bases. The
         planner assembles M sparse from the characteristic maps this way.
+    rho : float, optional
+        The Tikhonov weight; default REGULARISATION times the mean column norm of M,
+        as :class:`~psmkit.convex.WeightedQP` has it (a caller that folds the weights
+        into M passes the unweighted problem's value to keep the same objective).
     """
 
     def __init__(
@@ -227,6 +231,7 @@ class FastQP:
         polish: bool = True,
         active_set_steps: int = 8,
         stacked: tuple[np.ndarray | sp.spmatrix, np.ndarray, np.ndarray, int] | None = None,
+        rho: float | None = None,
     ) -> None:
         self.active_set_steps = int(active_set_steps)
         self.n_params = int(n_params)
@@ -254,9 +259,11 @@ class FastQP:
                 raise ConfigError(f"stacked rows name bases outside 0..{self.n_bases - 1}")
         else:
             self._stack_terms(terms)
-        squares = self.M.multiply(self.M) if sp.issparse(self.M) else self.M**2
-        column_norms = np.asarray(squares.sum(axis=0)).ravel()
-        self.rho = REGULARISATION * max(float(column_norms.mean()) if column_norms.size else 0.0, 1e-12)
+        if rho is None:
+            squares = self.M.multiply(self.M) if sp.issparse(self.M) else self.M**2
+            column_norms = np.asarray(squares.sum(axis=0)).ravel()
+            rho = REGULARISATION * max(float(column_norms.mean()) if column_norms.size else 0.0, 1e-12)
+        self.rho = float(rho)
         filled = [c for c in self.constraint_sets if c.A.shape[0]]
         if any(sp.issparse(c.A) for c in filled) and self.n_params > DENSE_LIMIT:
             # kept sparse: the structural rows of a large model are mostly zeros

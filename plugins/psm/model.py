@@ -449,6 +449,11 @@ class PhaseSpaceModel(TrajectoryModel):
             stacked = stacked.folded(weights, free, columns, values)
             weights = np.ones(1)
         terms = None if fast else stacked.split()
+        # FastQP solves once with these weights: folded in (one Gram matrix per block, not per
+        # basis), with the unweighted problem's regularisation so the objective stays the reference's
+        rho = stacked.regularisation()
+        solved = stacked.weighted(weights) if fast else stacked
+        solve_weights = np.ones(1) if fast else weights
         # sparse structural rows only where nothing densifies them again (restrict_rows does)
         sparse = fast and fixed is None and sp.issparse(stacked.M)
         per_segment = self.options["positivity_points"]
@@ -468,11 +473,11 @@ class PhaseSpaceModel(TrajectoryModel):
                 if fast:
                     qp = FastQP(
                         [], blocks, free.size, context_text,
-                        stacked=(stacked.M, stacked.r, stacked.row_basis, stacked.n_bases),
+                        stacked=(solved.M, solved.r, solved.row_basis, solved.n_bases), rho=rho,
                     )
                 else:
                     qp = WeightedQP(terms, blocks, free.size, self.options["solver"], context_text)
-                solution = qp.solve(weights)
+                solution = qp.solve(solve_weights)
             except InfeasibleError as error:
                 dense = [replace(b, A=b.A.toarray()) if sp.issparse(b.A) else b for b in blocks]
                 raise explain_infeasible(dense[:1], dense[1:], free.size, error) from error

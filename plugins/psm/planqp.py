@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.sparse as sp
 
+from psmkit.convex import REGULARISATION
 from psmkit.errors import ConfigError
 from psmkit.interfaces import BasisObjective
 from psmkit.objectives import QUADRATURE_NODES
@@ -68,6 +69,23 @@ class StackedTerms:
         return [
             (self.M[a:b] if dense else self.M[a:b].toarray(), self.r[a:b]) for a, b in zip(bounds[:-1], bounds[1:])
         ]
+
+    def regularisation(self) -> float:
+        """``rho`` of :class:`~psmkit.convex.WeightedQP` for these terms: REGULARISATION times the
+        mean diagonal of the unweighted Hessian ``sum_k L_k^T L_k``."""
+        squares = self.M.multiply(self.M) if sp.issparse(self.M) else self.M**2
+        diagonal = np.asarray(squares.sum(axis=0)).ravel()
+        return REGULARISATION * max(float(diagonal.mean()) if diagonal.size else 0.0, 1e-12)
+
+    def weighted(self, weights: np.ndarray) -> StackedTerms:
+        """One term ``||L p - r||^2 = sum_k w_k ||L_k p - r_k||^2`` (weights shape (K,)), same storage.
+
+        For a single solve with known weights: the QP then keeps one Gram matrix per
+        block instead of one per basis (at n = 30, s = 20 those were 160 MB of copies).
+        """
+        root = np.sqrt(np.asarray(weights, dtype=float))[self.row_basis]
+        M = sp.diags(root) @ self.M if sp.issparse(self.M) else root[:, None] * self.M
+        return StackedTerms(sp.csr_matrix(M) if sp.issparse(M) else M, root * self.r, np.zeros(self.r.size, dtype=int), np.zeros(1, dtype=int))
 
     def folded(self, weights: np.ndarray, free: np.ndarray, columns: np.ndarray, values: np.ndarray) -> StackedTerms:
         """One term over the ``free`` columns with ``p[columns] = values`` held and the
