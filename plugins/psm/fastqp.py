@@ -173,6 +173,23 @@ def one_blas_thread() -> Iterator[None]:
         yield
 
 
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` (sorted, distinct) as a slice when it is a contiguous run (a view, not a gather)."""
+    if index.size and int(index[-1]) - int(index[0]) + 1 == index.size:
+        return slice(int(index[0]), int(index[-1]) + 1)
+    return index
+
+
+def _take(A: np.ndarray | sp.csr_matrix, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """The dense block ``A[rows][:, columns]`` (a copy); blocks are mostly contiguous runs
+    of rows and columns, taken by slicing (np.ix_ cost more than the rest of a small split)."""
+    picked = A[_as_slice(rows)]
+    picked = picked[:, _as_slice(columns)]
+    if sp.issparse(picked):
+        return picked.toarray()
+    return np.array(picked, dtype=float)
+
+
 def _component_labels(linked: np.ndarray) -> np.ndarray:
     """Connected components of a small symmetric boolean adjacency (P, P): the smallest
     index each variable reaches, by repeated squaring of the reachability matrix."""
@@ -370,9 +387,9 @@ class FastQP:
             touched = np.flatnonzero(basis_rows == c)
             if sparse:
                 # Only this block's rows are densified (never the whole M beyond DENSE_LIMIT).
-                sub = csr[touched][:, columns].toarray()
+                sub = _take(csr, touched, columns)
             else:
-                sub = self.M[np.ix_(touched, columns)]
+                sub = _take(self.M, touched, columns)
             inside = constraint_rows == c
             eq_rows = np.flatnonzero(inside & equal)
             in_rows = np.flatnonzero(inside & ~equal)
@@ -399,9 +416,9 @@ class FastQP:
                     columns=columns,
                     rows=touched,
                     M=sub,
-                    A_eq=A[eq_rows][:, columns].toarray() if sp.issparse(A) else A[np.ix_(eq_rows, columns)],
+                    A_eq=_take(A, eq_rows, columns),
                     b_eq=lower[eq_rows],
-                    C=A[in_rows][:, columns].toarray() if sp.issparse(A) else A[np.ix_(in_rows, columns)],
+                    C=_take(A, in_rows, columns),
                     lower=np.clip(lower[in_rows], -_INFINITE, _INFINITE),
                     upper=np.clip(upper[in_rows], -_INFINITE, _INFINITE),
                     labels=[labels[i] for i in in_rows],
@@ -430,7 +447,7 @@ class FastQP:
                 residual = float(np.abs(block.A_eq @ offset - block.b_eq).max())
                 if not residual <= 1e-7 * max(1.0, float(np.abs(block.b_eq).max(initial=0.0))) and infeasible is None:
                     infeasible = (
-                        f"the equality constraints cannot all hold ({self.context}); residual {residual:.3g}"
+                        f"the equality constraints cannot all hold ({self._where()}); residual {residual:.3g}"
                     )
             else:
                 offset, null = np.zeros(n), np.eye(n)
@@ -664,6 +681,8 @@ class FastQP:
                 block.active, block.side = found[1], found[2]
                 self.active_set_hits += 1
                 return found[0]
+        if self._solvers[index] is None:
+            self._check_feasible(block)
         x, z = self._solve_proxqp(index, block, H, g)
         scale = max(float(np.abs(z).max(initial=0.0)), 1e-300)
         active = np.flatnonzero(np.abs(z) > _ACTIVE * scale)
@@ -677,6 +696,32 @@ class FastQP:
                 block.active, block.side = found[1], found[2]
                 return found[0]
         return x
+
+    def _where(self) -> str:
+        """The constraint sets and the context, as :class:`~psmkit.convex.WeightedQP` names them."""
+        sets = ", ".join(sorted({c.source for c in self.constraint_sets if c.source})) or "structural only"
+        return f"constraint sets: {sets}; {self.context}" if self.context else f"constraint sets: {sets}"
+
+    def _check_feasible(self, block: QPBlock) -> None:
+        """Raise InfeasibleError when the block's rows admit no point (an LP, HiGHS).
+
+        Run once per block before its first ProxQP solve (the active-set steps found no
+        optimum): on an infeasible timing block ProxQP's infeasibility test did not fire
+        (40,000 iterations, 17 s, then "max iterations"), while HiGHS decides it at once.
+        """
+        from scipy.optimize import linprog
+
+        finite_upper, finite_lower = block.upper < _INFINITE, block.lower > -_INFINITE
+        A_ub = np.vstack([block.C[finite_upper], -block.C[finite_lower]])
+        b_ub = np.concatenate([block.upper[finite_upper], -block.lower[finite_lower]])
+        n_eq = block.A_eq.shape[0]
+        result = linprog(
+            np.zeros(block.columns.size), A_ub=A_ub if A_ub.shape[0] else None, b_ub=b_ub if A_ub.shape[0] else None,
+            A_eq=block.A_eq if n_eq else None, b_eq=block.b_eq if n_eq else None,
+            bounds=(None, None), method="highs",
+        )
+        if result.status == 2:
+            raise InfeasibleError(f"the constraints cannot all hold ({self._where()}); HiGHS: primal infeasible")
 
     def _solve_proxqp(self, index: int, block: QPBlock, H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         from proxsuite import proxqp
@@ -708,9 +753,9 @@ class FastQP:
         self.proxqp_solves += 1
         status = solver.results.info.status
         if status == proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE:
-            raise InfeasibleError(f"the constraints cannot all hold ({self.context}); ProxQP: primal infeasible")
+            raise InfeasibleError(f"the constraints cannot all hold ({self._where()}); ProxQP: primal infeasible")
         if status != proxqp.QPSolverOutput.PROXQP_SOLVED:
-            raise SolverError(f"ProxQP did not solve the QP ({self.context}): status {status}")
+            raise SolverError(f"ProxQP did not solve the QP ({self._where()}): status {status}")
         return np.asarray(solver.results.x, dtype=float).copy(), np.asarray(solver.results.z, dtype=float).copy()
 
     # -- sensitivity --------------------------------------------------------------
