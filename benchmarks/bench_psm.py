@@ -170,12 +170,13 @@ KEYS = {
     "resolve_ms": "FastQP re-solve with new weights (built once)",
     "qp_solve_ms": "FastQP built from the build's terms and rows and solved (per plan round)",
     "bare_sparse_ms": "proxsuite sparse set-up + solve", "bare_dense_ms": "proxsuite dense set-up + solve",
-    "ratio": "resolve_ms / the faster bare solve", "qp_solve_ratio": "qp_solve_ms / the faster bare solve", "objective_gap": "FastQP against bare sparse, relative",
+    "resolve_over_bare": "resolve_ms / the faster bare solve",
+    "qp_solve_over_bare": "qp_solve_ms / the faster bare solve", "objective_gap": "FastQP against bare sparse, relative",
     "plan_ms": "PhaseSpaceModel.plan, fast path", "plan_reference_ms": "PhaseSpaceModel.plan, solver=proxqp_cvxpy",
     "plan_objective_gap": "plan objective, fast against reference, relative",
     "plan_parameter_gap": "plan parameters, fast against reference, max abs",
     "cvxpy_build_ms": "WeightedQP build", "cvxpy_first_solve_ms": "WeightedQP first solve (compile)",
-    "cvxpy_resolve_ms": "WeightedQP re-solve, new weights", "cvxpy_ratio": "cvxpy_resolve_ms / the faster bare solve",
+    "cvxpy_resolve_ms": "WeightedQP re-solve, new weights", "cvxpy_resolve_over_bare": "cvxpy_resolve_ms / the faster bare solve",
     "controller_call_us": "PSMController call", "rollout_3s_ms": "3 s rollout at 1 kHz", "case_ms": "the whole case",
 }
 
@@ -245,8 +246,8 @@ def run_case(n: int, s: int, repeats: int) -> dict:
     bare_objective = float(np.bincount(stacked.row_basis, residual**2, minlength=stacked.n_bases) @ last)
     out["objective_gap"] = abs(bare_objective - solution.objective) / abs(solution.objective)
     best_bare = min(t for t in (out["bare_sparse_ms"], out["bare_dense_ms"]) if t is not None)
-    out["ratio"] = out["resolve_ms"] / best_bare
-    out["qp_solve_ratio"] = out["qp_solve_ms"] / best_bare
+    out["resolve_over_bare"] = out["resolve_ms"] / best_bare
+    out["qp_solve_over_bare"] = out["qp_solve_ms"] / best_bare
 
     # the CVXPY reference of the same QP
     terms = stacked.split()
@@ -258,7 +259,7 @@ def run_case(n: int, s: int, repeats: int) -> dict:
     out["cvxpy_first_solve_ms"] = ms * (time.perf_counter() - solve_began)
     cycle = iter(variants * 2)
     out["cvxpy_resolve_ms"] = ms * median_time(lambda: qp.solve(next(cycle)), repeats)[0]
-    out["cvxpy_ratio"] = out["cvxpy_resolve_ms"] / best_bare
+    out["cvxpy_resolve_over_bare"] = out["cvxpy_resolve_ms"] / best_bare
 
     plan_s, plan = median_time(lambda: model.plan(start, goal), repeats)
     out["plan_ms"] = ms * plan_s
@@ -317,11 +318,11 @@ PLAN_COLUMNS = (
     ("n", "n", "{}"), ("s", "s", "{}"), ("P", "variables", "{}"), ("eq", "equalities", "{}"),
     ("ineq", "inequalities", "{}"), ("bases", "bases", "{}"), ("build ms", "build_ms", None),
     ("re-solve ms", "resolve_ms", None), ("QP solve ms", "qp_solve_ms", None), ("bare sparse ms", "bare_sparse_ms", None),
-    ("bare dense ms", "bare_dense_ms", None), ("re-solve / bare", "ratio", "{:.2f}"),
-    ("QP solve / bare", "qp_solve_ratio", "{:.2f}"),
+    ("bare dense ms", "bare_dense_ms", None), ("re-solve / bare", "resolve_over_bare", "{:.2f}"),
+    ("QP solve / bare", "qp_solve_over_bare", "{:.2f}"),
     ("objective gap", "objective_gap", "{:.1e}"), ("plan ms", "plan_ms", None),
     ("plan, CVXPY ms", "plan_reference_ms", None), ("CVXPY re-solve ms", "cvxpy_resolve_ms", None),
-    ("CVXPY re-solve / bare", "cvxpy_ratio", "{:.1f}"), ("plan gap", "plan_objective_gap", "{:.1e}"),
+    ("CVXPY re-solve / bare", "cvxpy_resolve_over_bare", "{:.1f}"), ("plan gap", "plan_objective_gap", "{:.1e}"),
 )
 
 

@@ -7,7 +7,7 @@ stiffness: 100.0         # P of the phase-indexed feedback, per axis [1/s^2]
 damping: 20.0            # D [1/s]
 control_rate: 1000.0     # controller rate [Hz]
 positivity_points: 40    # points per segment where xdot^2 >= min_energy is imposed
-solver: proxqp           # proxqp, osqp or clarabel
+solver: proxqp           # proxqp (proxsuite directly), proxqp_cvxpy, osqp or clarabel (through CVXPY)
 min_energy: 1.0e-4       # the eps of xdot^2 >= eps [rad^2/s^2]
 max_reversal: 0.25       # a training demonstration may fall back in phase by this fraction of its range
 min_alignment: 0.5       # ... and must make at least this cosine with the main axis

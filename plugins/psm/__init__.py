@@ -21,7 +21,9 @@ order : int, default 4 (cubic lateral polynomials)
 stiffness, damping : float, default 100 and 20 (P and D per axis)
 control_rate : float, default 1000 Hz
 positivity_points : int, default 40 per segment (``xdot^2 >= min_energy`` checked there)
-solver : "proxqp" (default), "osqp" or "clarabel"
+solver : "proxqp" (default), "proxqp_cvxpy", "osqp" or "clarabel"
+    ``plan`` solves "proxqp" QPs with proxsuite directly (:mod:`psmkit_plugins.psm.fastqp`),
+    the others through CVXPY ("proxqp_cvxpy": the same ProxQP there, the reference).
 min_energy : float, default 1e-4 rad^2/s^2 (the eps of ``xdot^2 >= eps``)
 map_timing_targets : bool, default True
     Map the expert timing targets onto each reproduction's phase range: a
