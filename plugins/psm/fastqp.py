@@ -190,6 +190,35 @@ def _take(A: np.ndarray | sp.csr_matrix, rows: np.ndarray, columns: np.ndarray) 
     return np.array(picked, dtype=float)
 
 
+def _dense_parts(
+    csr: sp.csr_matrix, keys: np.ndarray, label: np.ndarray, n_blocks: int, repeat: int = 1
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Split a sparse matrix into dense blocks in one pass over its nonzeros.
+
+    Row i goes to part ``keys[i]`` (-1: none), part k holds the columns of block
+    ``k // repeat`` (``label == k // repeat``, columns sorted, blocks numbered 0..B-1).
+    Returns per part its rows (ascending) and the dense block ``csr[rows][:, columns]``.
+    """
+    columns_of = [np.flatnonzero(label == b) for b in range(n_blocks)]
+    position = np.zeros(label.size, dtype=int)
+    for columns in columns_of:
+        position[columns] = np.arange(columns.size)
+    order = np.argsort(keys, kind="stable")  # each part's rows together, ascending
+    ordered = csr[order]
+    ordered.sum_duplicates()  # the scatter below assigns, it does not add
+    bounds = np.searchsorted(keys[order], np.arange(-1, n_blocks * repeat + 1))  # part k: bounds[k+1]..bounds[k+2]
+    parts = []
+    for k in range(n_blocks * repeat):
+        a, b = int(bounds[k + 1]), int(bounds[k + 2])
+        dense = np.zeros((b - a, columns_of[k // repeat].size))
+        start, stop = ordered.indptr[a], ordered.indptr[b]
+        local = np.repeat(np.arange(b - a), np.diff(ordered.indptr[a : b + 1]))
+        # a row of part k has its nonzeros in block k // repeat only (the blocks are its components)
+        dense[local, position[ordered.indices[start:stop]]] = ordered.data[start:stop]
+        parts.append((order[a:b], dense))
+    return parts
+
+
 def _component_labels(linked: np.ndarray) -> np.ndarray:
     """Connected components of a small symmetric boolean adjacency (P, P): the smallest
     index each variable reaches, by repeated squaring of the reachability matrix."""
@@ -382,17 +411,26 @@ class FastQP:
                 if A.shape[0] else np.zeros(0, dtype=int)
             )
         blocks = []
-        for c in np.unique(label):
+        components = np.unique(label)
+        if sparse:
+            # Only each block's rows are densified (never the whole M beyond DENSE_LIMIT), all
+            # blocks in one pass over the nonzeros (a scipy gather per block cost 45 ms at P = 2224).
+            n_blocks = components.size
+            basis_parts = _dense_parts(csr, basis_rows, label, n_blocks)
+            constraint_keys = np.where(constraint_rows >= 0, 2 * constraint_rows + (~equal).astype(int), -1)
+            constraint_parts = _dense_parts(sp.csr_matrix(A), constraint_keys, label, n_blocks, repeat=2)
+        for c in components:
             columns = np.flatnonzero(label == c)
-            touched = np.flatnonzero(basis_rows == c)
             if sparse:
-                # Only this block's rows are densified (never the whole M beyond DENSE_LIMIT).
-                sub = _take(csr, touched, columns)
+                touched, sub = basis_parts[c]
+                (eq_rows, A_eq), (in_rows, C) = constraint_parts[2 * c], constraint_parts[2 * c + 1]
             else:
+                touched = np.flatnonzero(basis_rows == c)
                 sub = _take(self.M, touched, columns)
-            inside = constraint_rows == c
-            eq_rows = np.flatnonzero(inside & equal)
-            in_rows = np.flatnonzero(inside & ~equal)
+                inside = constraint_rows == c
+                eq_rows = np.flatnonzero(inside & equal)
+                in_rows = np.flatnonzero(inside & ~equal)
+                A_eq, C = _take(A, eq_rows, columns), _take(A, in_rows, columns)
             # per-basis Gram matrices and linear terms: the rows of M are grouped by basis
             # (row_basis is non-decreasing), so one sum of outer products per run of rows
             owner = self.row_basis[touched]
@@ -416,9 +454,9 @@ class FastQP:
                     columns=columns,
                     rows=touched,
                     M=sub,
-                    A_eq=_take(A, eq_rows, columns),
+                    A_eq=A_eq,
                     b_eq=lower[eq_rows],
-                    C=_take(A, in_rows, columns),
+                    C=C,
                     lower=np.clip(lower[in_rows], -_INFINITE, _INFINITE),
                     upper=np.clip(upper[in_rows], -_INFINITE, _INFINITE),
                     labels=[labels[i] for i in in_rows],
