@@ -173,6 +173,52 @@ def one_blas_thread() -> Iterator[None]:
         yield
 
 
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` (sorted, distinct) as a slice when it is a contiguous run (a view, not a gather)."""
+    if index.size and int(index[-1]) - int(index[0]) + 1 == index.size:
+        return slice(int(index[0]), int(index[-1]) + 1)
+    return index
+
+
+def _take(A: np.ndarray | sp.csr_matrix, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """The dense block ``A[rows][:, columns]`` (a copy); blocks are mostly contiguous runs
+    of rows and columns, taken by slicing (np.ix_ cost more than the rest of a small split)."""
+    picked = A[_as_slice(rows)]
+    picked = picked[:, _as_slice(columns)]
+    if sp.issparse(picked):
+        return picked.toarray()
+    return np.array(picked, dtype=float)
+
+
+def _dense_parts(
+    csr: sp.csr_matrix, keys: np.ndarray, label: np.ndarray, n_blocks: int, repeat: int = 1
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Split a sparse matrix into dense blocks in one pass over its nonzeros.
+
+    Row i goes to part ``keys[i]`` (-1: none), part k holds the columns of block
+    ``k // repeat`` (``label == k // repeat``, columns sorted, blocks numbered 0..B-1).
+    Returns per part its rows (ascending) and the dense block ``csr[rows][:, columns]``.
+    """
+    columns_of = [np.flatnonzero(label == b) for b in range(n_blocks)]
+    position = np.zeros(label.size, dtype=int)
+    for columns in columns_of:
+        position[columns] = np.arange(columns.size)
+    order = np.argsort(keys, kind="stable")  # each part's rows together, ascending
+    ordered = csr[order]
+    ordered.sum_duplicates()  # the scatter below assigns, it does not add
+    bounds = np.searchsorted(keys[order], np.arange(-1, n_blocks * repeat + 1))  # part k: bounds[k+1]..bounds[k+2]
+    parts = []
+    for k in range(n_blocks * repeat):
+        a, b = int(bounds[k + 1]), int(bounds[k + 2])
+        dense = np.zeros((b - a, columns_of[k // repeat].size))
+        start, stop = ordered.indptr[a], ordered.indptr[b]
+        local = np.repeat(np.arange(b - a), np.diff(ordered.indptr[a : b + 1]))
+        # a row of part k has its nonzeros in block k // repeat only (the blocks are its components)
+        dense[local, position[ordered.indices[start:stop]]] = ordered.data[start:stop]
+        parts.append((order[a:b], dense))
+    return parts
+
+
 def _component_labels(linked: np.ndarray) -> np.ndarray:
     """Connected components of a small symmetric boolean adjacency (P, P): the smallest
     index each variable reaches, by repeated squaring of the reachability matrix."""
@@ -209,6 +255,15 @@ class FastQP:
         take up to this many primal-dual active-set steps (one small KKT solve
         each); the result is used only when every KKT condition holds, which
         certifies the exact optimum. Otherwise ProxQP, warm-started. 0: always ProxQP.
+    stacked : (M, r, row_basis, K), optional
+        The terms already stacked, instead of ``terms`` (pass ``[]``): M shape (m, P)
+        (dense or sparse), r shape (m,), row_basis shape (m,) the basis of each row
+        (non-decreasing: each basis' rows together) and K the number of bases. The
+        planner assembles M sparse from the characteristic maps this way.
+    rho : float, optional
+        The Tikhonov weight; default REGULARISATION times the mean column norm of M,
+        as :class:`~psmkit.convex.WeightedQP` has it (a caller that folds the weights
+        into M passes the unweighted problem's value to keep the same objective).
     """
 
     def __init__(
@@ -221,6 +276,8 @@ class FastQP:
         eps_abs: float = 1e-9,
         polish: bool = True,
         active_set_steps: int = 8,
+        stacked: tuple[np.ndarray | sp.spmatrix, np.ndarray, np.ndarray, int] | None = None,
+        rho: float | None = None,
     ) -> None:
         self.active_set_steps = int(active_set_steps)
         self.n_params = int(n_params)
@@ -228,6 +285,53 @@ class FastQP:
         self.context = context
         self.eps_abs = float(eps_abs)
         self.constraint_sets = list(constraints)
+        if stacked is not None:
+            # (M, r, row_basis) already stacked by the caller (the planner assembles them
+            # sparse from the characteristic maps, never as one dense (m_k, P) array per basis)
+            M, r, row_basis, n_bases = stacked
+            if M.shape[1] != self.n_params or M.shape[0] != r.size or row_basis.shape != r.shape:
+                raise ConfigError(f"stacked terms of shape {M.shape}, {r.shape}, {row_basis.shape} for {self.n_params} parameters")
+            if row_basis.size and np.any(np.diff(row_basis) < 0):
+                raise ConfigError("stacked terms must list each basis' rows together, in basis order")
+            # the same storage as from terms: dense up to DENSE_LIMIT parameters, sparse beyond
+            if self.n_params <= DENSE_LIMIT:
+                self.M = M.toarray() if sp.issparse(M) else np.asarray(M, dtype=float)
+            else:
+                self.M = sp.csr_matrix(M)
+            self.r = np.asarray(r, dtype=float)
+            self.row_basis = np.asarray(row_basis, dtype=int)
+            self.n_bases = int(n_bases)
+            if row_basis.size and not 0 <= row_basis[0] <= row_basis[-1] < self.n_bases:
+                raise ConfigError(f"stacked rows name bases outside 0..{self.n_bases - 1}")
+        else:
+            self._stack_terms(terms)
+        if rho is None:
+            squares = self.M.multiply(self.M) if sp.issparse(self.M) else self.M**2
+            column_norms = np.asarray(squares.sum(axis=0)).ravel()
+            rho = REGULARISATION * max(float(column_norms.mean()) if column_norms.size else 0.0, 1e-12)
+        self.rho = float(rho)
+        filled = [c for c in self.constraint_sets if c.A.shape[0]]
+        if any(sp.issparse(c.A) for c in filled) and self.n_params > DENSE_LIMIT:
+            # kept sparse: the structural rows of a large model are mostly zeros
+            A = sp.vstack([sp.csr_matrix(c.A) for c in filled], format="csr")
+        else:
+            with_rows = [c.A.toarray() if sp.issparse(c.A) else np.asarray(c.A, dtype=float) for c in filled]
+            A = (with_rows[0] if len(with_rows) == 1 else np.vstack(with_rows)) if with_rows else np.zeros((0, self.n_params))
+        lower = np.concatenate([c.lower for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
+        upper = np.concatenate([c.upper for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
+        labels = [label for c in self.constraint_sets for label in c.labels]
+        with one_blas_thread():
+            self.blocks = self._split(A, lower, upper, labels, decouple)
+            self._groups, self._inequality_blocks, self._infeasible = self._null_space_groups()
+        self._solvers: list[object | None] = [None] * len(self.blocks)
+        self._last: tuple[np.ndarray, list] | None = None
+        self.solves = 0
+        self.last_solve_time = 0.0
+        self.proxqp_solves = 0
+        self.active_set_hits = 0
+
+    def _stack_terms(self, terms: Sequence[tuple[np.ndarray, np.ndarray]]) -> None:
+        """M, r and row_basis from per-basis terms."""
         for k, (L, _) in enumerate(terms):
             if L.shape[1] != self.n_params:
                 raise ConfigError(f"basis term {k} has {L.shape[1]} columns, expected {self.n_params}")
@@ -260,23 +364,6 @@ class FastQP:
             )
         self.r = np.concatenate([np.asarray(r, dtype=float) for _, r in terms]) if terms else np.zeros(0)
         self.row_basis = np.repeat(np.arange(self.n_bases), [L.shape[0] for L, _ in terms]).astype(int)
-        squares = self.M.multiply(self.M) if sp.issparse(self.M) else self.M**2
-        column_norms = np.asarray(squares.sum(axis=0)).ravel()
-        self.rho = REGULARISATION * max(float(column_norms.mean()) if column_norms.size else 0.0, 1e-12)
-        with_rows = [c.A.toarray() if sp.issparse(c.A) else np.asarray(c.A, dtype=float) for c in self.constraint_sets if c.A.shape[0]]
-        A = (with_rows[0] if len(with_rows) == 1 else np.vstack(with_rows)) if with_rows else np.zeros((0, self.n_params))
-        lower = np.concatenate([c.lower for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
-        upper = np.concatenate([c.upper for c in self.constraint_sets]) if self.constraint_sets else np.zeros(0)
-        labels = [label for c in self.constraint_sets for label in c.labels]
-        with one_blas_thread():
-            self.blocks = self._split(A, lower, upper, labels, decouple)
-            self._groups, self._inequality_blocks, self._infeasible = self._null_space_groups()
-        self._solvers: list[object | None] = [None] * len(self.blocks)
-        self._last: tuple[np.ndarray, list] | None = None
-        self.solves = 0
-        self.last_solve_time = 0.0
-        self.proxqp_solves = 0
-        self.active_set_hits = 0
 
     @classmethod
     def from_weighted_qp(cls, qp: object, decouple: bool = True) -> FastQP:
@@ -313,22 +400,37 @@ class FastQP:
             basis_rows[filled] = label[csr.indices[csr.indptr[:-1][filled]]]
         else:
             basis_rows = np.where(pattern.any(axis=1), label[np.argmax(pattern, axis=1)], -1)
-        constraint_rows = (
-            np.where(constraint_pattern.any(axis=1), label[np.argmax(constraint_pattern, axis=1)], -1)
-            if A.shape[0] else np.zeros(0, dtype=int)
-        )
+        if sp.issparse(constraint_pattern):
+            held = constraint_pattern.tocsr()
+            has = np.diff(held.indptr) > 0
+            constraint_rows = np.full(held.shape[0], -1)
+            constraint_rows[has] = label[held.indices[held.indptr[:-1][has]]]
+        else:
+            constraint_rows = (
+                np.where(constraint_pattern.any(axis=1), label[np.argmax(constraint_pattern, axis=1)], -1)
+                if A.shape[0] else np.zeros(0, dtype=int)
+            )
         blocks = []
-        for c in np.unique(label):
+        components = np.unique(label)
+        if sparse:
+            # Only each block's rows are densified (never the whole M beyond DENSE_LIMIT), all
+            # blocks in one pass over the nonzeros (a scipy gather per block cost 45 ms at P = 2224).
+            n_blocks = components.size
+            basis_parts = _dense_parts(csr, basis_rows, label, n_blocks)
+            constraint_keys = np.where(constraint_rows >= 0, 2 * constraint_rows + (~equal).astype(int), -1)
+            constraint_parts = _dense_parts(sp.csr_matrix(A), constraint_keys, label, n_blocks, repeat=2)
+        for c in components:
             columns = np.flatnonzero(label == c)
-            touched = np.flatnonzero(basis_rows == c)
             if sparse:
-                # Only this block's rows are densified (never the whole M beyond DENSE_LIMIT).
-                sub = csr[touched][:, columns].toarray()
+                touched, sub = basis_parts[c]
+                (eq_rows, A_eq), (in_rows, C) = constraint_parts[2 * c], constraint_parts[2 * c + 1]
             else:
-                sub = self.M[np.ix_(touched, columns)]
-            inside = constraint_rows == c
-            eq_rows = np.flatnonzero(inside & equal)
-            in_rows = np.flatnonzero(inside & ~equal)
+                touched = np.flatnonzero(basis_rows == c)
+                sub = _take(self.M, touched, columns)
+                inside = constraint_rows == c
+                eq_rows = np.flatnonzero(inside & equal)
+                in_rows = np.flatnonzero(inside & ~equal)
+                A_eq, C = _take(A, eq_rows, columns), _take(A, in_rows, columns)
             # per-basis Gram matrices and linear terms: the rows of M are grouped by basis
             # (row_basis is non-decreasing), so one sum of outer products per run of rows
             owner = self.row_basis[touched]
@@ -352,9 +454,9 @@ class FastQP:
                     columns=columns,
                     rows=touched,
                     M=sub,
-                    A_eq=A[np.ix_(eq_rows, columns)],
+                    A_eq=A_eq,
                     b_eq=lower[eq_rows],
-                    C=A[np.ix_(in_rows, columns)],
+                    C=C,
                     lower=np.clip(lower[in_rows], -_INFINITE, _INFINITE),
                     upper=np.clip(upper[in_rows], -_INFINITE, _INFINITE),
                     labels=[labels[i] for i in in_rows],
@@ -383,7 +485,7 @@ class FastQP:
                 residual = float(np.abs(block.A_eq @ offset - block.b_eq).max())
                 if not residual <= 1e-7 * max(1.0, float(np.abs(block.b_eq).max(initial=0.0))) and infeasible is None:
                     infeasible = (
-                        f"the equality constraints cannot all hold ({self.context}); residual {residual:.3g}"
+                        f"the equality constraints cannot all hold ({self._where()}); residual {residual:.3g}"
                     )
             else:
                 offset, null = np.zeros(n), np.eye(n)
@@ -617,6 +719,8 @@ class FastQP:
                 block.active, block.side = found[1], found[2]
                 self.active_set_hits += 1
                 return found[0]
+        if self._solvers[index] is None:
+            self._check_feasible(block)
         x, z = self._solve_proxqp(index, block, H, g)
         scale = max(float(np.abs(z).max(initial=0.0)), 1e-300)
         active = np.flatnonzero(np.abs(z) > _ACTIVE * scale)
@@ -630,6 +734,32 @@ class FastQP:
                 block.active, block.side = found[1], found[2]
                 return found[0]
         return x
+
+    def _where(self) -> str:
+        """The constraint sets and the context, as :class:`~psmkit.convex.WeightedQP` names them."""
+        sets = ", ".join(sorted({c.source for c in self.constraint_sets if c.source})) or "structural only"
+        return f"constraint sets: {sets}; {self.context}" if self.context else f"constraint sets: {sets}"
+
+    def _check_feasible(self, block: QPBlock) -> None:
+        """Raise InfeasibleError when the block's rows admit no point (an LP, HiGHS).
+
+        Run once per block before its first ProxQP solve (the active-set steps found no
+        optimum): on an infeasible timing block ProxQP's infeasibility test did not fire
+        (40,000 iterations, 17 s, then "max iterations"), while HiGHS decides it at once.
+        """
+        from scipy.optimize import linprog
+
+        finite_upper, finite_lower = block.upper < _INFINITE, block.lower > -_INFINITE
+        A_ub = np.vstack([block.C[finite_upper], -block.C[finite_lower]])
+        b_ub = np.concatenate([block.upper[finite_upper], -block.lower[finite_lower]])
+        n_eq = block.A_eq.shape[0]
+        result = linprog(
+            np.zeros(block.columns.size), A_ub=A_ub if A_ub.shape[0] else None, b_ub=b_ub if A_ub.shape[0] else None,
+            A_eq=block.A_eq if n_eq else None, b_eq=block.b_eq if n_eq else None,
+            bounds=(None, None), method="highs",
+        )
+        if result.status == 2:
+            raise InfeasibleError(f"the constraints cannot all hold ({self._where()}); HiGHS: primal infeasible")
 
     def _solve_proxqp(self, index: int, block: QPBlock, H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         from proxsuite import proxqp
@@ -661,9 +791,9 @@ class FastQP:
         self.proxqp_solves += 1
         status = solver.results.info.status
         if status == proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE:
-            raise InfeasibleError(f"the constraints cannot all hold ({self.context}); ProxQP: primal infeasible")
+            raise InfeasibleError(f"the constraints cannot all hold ({self._where()}); ProxQP: primal infeasible")
         if status != proxqp.QPSolverOutput.PROXQP_SOLVED:
-            raise SolverError(f"ProxQP did not solve the QP ({self.context}): status {status}")
+            raise SolverError(f"ProxQP did not solve the QP ({self._where()}): status {status}")
         return np.asarray(solver.results.x, dtype=float).copy(), np.asarray(solver.results.z, dtype=float).copy()
 
     # -- sensitivity --------------------------------------------------------------
