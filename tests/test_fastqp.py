@@ -32,14 +32,16 @@ def _cvxpy_twin(qp: FastQP) -> WeightedQP:
     for k in range(qp.n_bases):
         rows = qp.row_basis == k
         terms.append((qp.M[rows], qp.r[rows]))
-    return WeightedQP(terms, qp.constraint_sets, qp.n_params, "proxqp")
+    # Clarabel (interior point) as the reference: CVXPY's ProxQP stops at its tolerance, 3e-4 of
+    # the objective above the optimum on the progress timing targets' inner problems
+    return WeightedQP(terms, qp.constraint_sets, qp.n_params, "clarabel")
 
 
 @pytest.mark.parametrize("exercise", EXERCISES)
 def test_fast_path_agrees_with_cvxpy_on_every_builtin_exercise(problems, exercise):
     """Objective to 1e-6 relative, parameters to 1e-5, for the weights the learners produce.
 
-    Weights: expert-normalised (``uniform``), the default learner's (``consistency``),
+    Weights: expert-normalised (``uniform``), the consistency learner's (``consistency``),
     all ones, and a seeded random perturbation. The fast path's optimum is
     certified by its KKT conditions; the CVXPY path stops at ProxQP's tolerance
     (measured agreement: 5e-7 objective, 6e-6 rad/s^2 parameters at worst).

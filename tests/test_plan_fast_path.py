@@ -28,10 +28,10 @@ def trained():
     return out
 
 
-def _plan_both(model: PhaseSpaceModel, start, goal, **options):
+def _plan_both(model: PhaseSpaceModel, start, goal, reference_solver: str = "proxqp_cvxpy", **options):
     solver = model.options["solver"]
     try:
-        model.options["solver"] = "proxqp_cvxpy"
+        model.options["solver"] = reference_solver
         reference = model.plan(start, goal, **options)
         model.options["solver"] = "proxqp"
         fast = model.plan(start, goal, **options)
@@ -116,4 +116,6 @@ def test_fast_plan_agrees_on_a_large_sparse_model():
     demos = _minimum_jerk(14)
     model = psmkit.train(demos, model="psm", learner=None, evaluator=None, n_cut_points=12).model
     assert model.space.n_params > 500
-    _assert_agree(*_plan_both(model, demos[0].q_smooth[0], demos[0].q_smooth[-1]))
+    # Clarabel as the reference here: CVXPY's ProxQP stops 1e-6 of the objective above the
+    # optimum on this model (the fast path's objective is the lower one)
+    _assert_agree(*_plan_both(model, demos[0].q_smooth[0], demos[0].q_smooth[-1], reference_solver="clarabel"))
