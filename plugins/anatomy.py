@@ -216,6 +216,10 @@ class AnatomicalFamily(psmkit.BasisObjective):
         phase, values = self._curve(space, demo, basis.characteristic)
         return np.interp(np.asarray(x, dtype=float), phase, values)
 
+    def breakpoints(self, basis: psmkit.Basis, space: psmkit.CharacteristicSpace, demo: psmkit.Demonstration) -> np.ndarray:
+        """The samples' phases: the characteristic is interpolated between them."""
+        return self._curve(space, demo, basis.characteristic)[0]
+
 
 class _ScalarFamily(AnatomicalFamily):
     distributed: ClassVar[bool] = False

@@ -110,6 +110,13 @@ class EvaluationObjective(psmkit.BasisObjective):
             return np.mean([self.values(basis, space, d, x) for d in self._training], axis=0)
         return np.full(x.shape, np.mean([self.value(basis, space, d) for d in self._training]))
 
+    def desired_breakpoints(self, basis: psmkit.Basis, space: psmkit.CharacteristicSpace) -> np.ndarray:
+        """Where the training mean may be non-smooth: wherever any training demonstration's values may be."""
+        if self.desired == "zero" or not self._training or not self.distributed:
+            return np.zeros(0)
+        fitted = self._require_space()
+        return np.unique(np.concatenate([self.breakpoints(basis, fitted, d) for d in self._training]))
+
     def _require_space(self) -> psmkit.CharacteristicSpace:
         if self._space is None:
             raise ConfigError(f"objective {self.name!r} is used before fit()")
@@ -151,6 +158,9 @@ class TrunkTilt(EvaluationObjective):
     def values(self, basis, space, demo, x):
         phase, change = self.curve(space, demo)
         return np.interp(np.asarray(x, dtype=float), phase, change)
+
+    def breakpoints(self, basis, space, demo):
+        return self.curve(space, demo)[0]  # interpolated between the samples
 
 
 class SpeedProfile(EvaluationObjective):
@@ -227,6 +237,11 @@ class SpeedProfile(EvaluationObjective):
         if self.quantity == "acceleration":
             return space.expert_values(demo, "effort", None, x) / mean**2
         return np.interp(x, phase, fraction)
+
+    def breakpoints(self, basis, space, demo):
+        if self.quantity == "time":  # interpolated between the samples
+            return self._summary(space, demo)[1]
+        return super().breakpoints(basis, space, demo)  # the expert curves'
 
 
 class AccelerationProfile(SpeedProfile):

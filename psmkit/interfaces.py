@@ -257,6 +257,20 @@ class CharacteristicSpace(ABC):
         """
         raise UnsupportedError(f"{type(self).__name__} gives no phase per sample (profile)")
 
+    def breakpoints(self, demo: Demonstration) -> np.ndarray:
+        """Phases where the demonstration's characteristics (:meth:`expert_values`) may be non-smooth.
+
+        Spline knots, sample phases, the ends of its own range (where it comes to rest): the
+        expert side's quadrature cuts its panels there (:func:`psmkit.objectives.basis_integrals`),
+        so that a piecewise polynomial is integrated exactly. Default: none known (empty).
+        """
+        return np.zeros(0)
+
+    def desired_breakpoints(self, basis: Basis) -> np.ndarray:
+        """Phases where :meth:`desired` of a basis may be non-smooth (e.g. the points of a
+        tabulated desired value); default: none known (empty)."""
+        return np.zeros(0)
+
     def own_range(self, demo: Demonstration) -> tuple[float, float]:
         """The demonstration's own phase range ``(first, last)``."""
         return self.segment_domain(0, demo=demo)[0], self.segment_domain(self.n_segments - 1, demo=demo)[1]
@@ -381,6 +395,20 @@ class BasisObjective(_Named, ABC):
         """
         return self.desired_values(basis, x)
 
+    def breakpoints(self, basis: Basis, space: CharacteristicSpace, demo: Demonstration) -> np.ndarray:
+        """Phases where :meth:`values` (and :meth:`deviation`) of the demonstration may be non-smooth.
+
+        The expert side's quadrature cuts its panels there, so that it integrates a piecewise
+        polynomial exactly: a family whose values are interpolated between samples gives the
+        samples' phases. Default: the space's (:meth:`CharacteristicSpace.breakpoints`), right
+        for values read from ``space.expert_values``.
+        """
+        return np.asarray(space.breakpoints(demo), dtype=float)
+
+    def desired_breakpoints(self, basis: Basis, space: CharacteristicSpace) -> np.ndarray:
+        """Phases where :meth:`expert_desired` may be non-smooth; default none (a constant)."""
+        return np.zeros(0)
+
     def expert_value(
         self,
         basis: Basis,
@@ -404,11 +432,14 @@ class BasisObjective(_Named, ABC):
         low, high = space.segment_domain(basis.segment, demo=demo, domain=domain)
         # split where the demonstration's own range ends: its characteristic jumps to rest there
         cuts = sorted({low, high, *(c for c in (space.own_range(demo) if domain is not None else ()) if low < c < high)})
+        # and the composite rule's panels wherever the values or the desired value may be non-smooth
+        breaks = np.concatenate([self.breakpoints(basis, space, demo), self.desired_breakpoints(basis, space)])
         return float(basis_integrals(
             lambda x: self.deviation(
                 basis, space, demo, x, self.values(basis, space, demo, x), self.expert_desired(basis, space, x)
             ),
             [list(zip(cuts[:-1], cuts[1:]))],
+            breaks,
         )[0])
 
     def model_quadratic(

@@ -26,6 +26,7 @@ training demonstrations' own characteristic as a function of the phase.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
@@ -45,6 +46,7 @@ __all__ = [
     "expert_quadrature",
     "QUADRATURE_NODES",
     "EXPERT_PANELS",
+    "PIECE_NODES",
 ]
 
 #: Gauss-Legendre nodes per interval: exact for polynomials up to degree 15.
@@ -63,24 +65,126 @@ def segment_quadrature(low: float, high: float) -> tuple[np.ndarray, np.ndarray]
     return low + half * (_GL_NODES + 1.0), half * _GL_WEIGHTS
 
 
-#: Panels of the composite rule of the expert side: a demonstration's characteristic comes from
-#: sampled signals (kinks between samples, where its own range ends), on which one 8-node rule
-#: per segment errs by up to a quarter; 8 panels of 8 nodes hold the error under 1e-3.
+#: Panels of the composite rule of the expert side: at least this many equal panels per
+#: interval, each cut further at the integrand's breakpoints (:func:`expert_quadrature`).
 EXPERT_PANELS = 8
+#: Gauss-Legendre nodes per piece of an interval cut at breakpoints: exact for polynomials up to
+#: degree 7 between them (a cubic spline against a piecewise linear table, squared, has degree 6).
+#: An interval without breakpoints keeps :data:`QUADRATURE_NODES` per panel.
+PIECE_NODES = 4
+_PIECE_NODES, _PIECE_WEIGHTS = np.polynomial.legendre.leggauss(PIECE_NODES)
 
 
-def expert_quadrature(low: float, high: float, panels: int = EXPERT_PANELS) -> tuple[np.ndarray, np.ndarray]:
-    """Composite Gauss-Legendre nodes and weights on ``[low, high]``: ``panels`` equal panels of
-    :data:`QUADRATURE_NODES` nodes (empty weights if high <= low)."""
+def _sorted_breaks(breaks: Sequence[float] | np.ndarray | None) -> np.ndarray:
+    if breaks is None:
+        return np.zeros(0)
+    breaks = np.asarray(breaks, dtype=float).ravel()
+    return np.unique(breaks[np.isfinite(breaks)])
+
+
+def _expert_rule(
+    intervals: Sequence[Sequence[tuple[float, float]]], breaks: np.ndarray, panels: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(nodes, weights, owner)`` of the composite rule over every basis' intervals.
+
+    Each interval is cut into ``panels`` equal panels and, further, at every break strictly
+    inside it. An interval with no break inside gets :data:`QUADRATURE_NODES` nodes per panel
+    (the rule for a smooth integrand), one with breaks :data:`PIECE_NODES` per piece (exact for
+    an integrand polynomial of degree up to 7 between them). Empty intervals give no nodes.
+    The arrays are read-only: a grader asks for the same rule for several characteristics of a
+    demonstration (the same segments and breaks), so the last few are kept.
+    """
+    flat = tuple((float(a), float(b), k) for k, pieces in enumerate(intervals) for a, b in pieces if b > a)
+    return _cached_rule(flat, breaks.tobytes(), int(panels))
+
+
+@functools.lru_cache(maxsize=32)
+def _cached_rule(flat: tuple[tuple[float, float, int], ...], breaks: bytes, panels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rule = _build_rule(flat, np.frombuffer(breaks, dtype=float), panels)
+    for array in rule:
+        array.setflags(write=False)
+    return rule
+
+
+def _build_rule(
+    flat: tuple[tuple[float, float, int], ...], breaks: np.ndarray, panels: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    if not flat:
+        return np.zeros(0), np.zeros(0), np.zeros(0, dtype=int)
+    low, high, index = (np.array(column) for column in zip(*flat))
+    index = index.astype(int)
+    # the breaks strictly inside each interval
+    first, last = np.searchsorted(breaks, low, "right"), np.searchsorted(breaks, high, "left")
+    count = np.maximum(last - first, 0)
+    # the panels' edges as numpy.linspace computes them (an interval without breaks is cut as before)
+    edges = np.arange(panels + 1)[None, :] * ((high - low) / panels)[:, None] + low[:, None]
+    edges[:, -1] = high
+    if count.any():
+        left, right, interval = _cut(low, high, edges, breaks, first, count)
+    else:
+        left, right = edges[:, :-1].ravel(), edges[:, 1:].ravel()
+        interval = np.repeat(np.arange(low.size), panels)
+    cut = count[interval] > 0
+    nodes, weights, owner = [], [], []
+    for chosen, unit_nodes, unit_weights in ((~cut, _GL_NODES, _GL_WEIGHTS), (cut, _PIECE_NODES, _PIECE_WEIGHTS)):
+        if chosen.any():
+            a, half = left[chosen], 0.5 * (right[chosen] - left[chosen])
+            nodes.append((a[:, None] + half[:, None] * (unit_nodes[None, :] + 1.0)).ravel())
+            weights.append((half[:, None] * unit_weights[None, :]).ravel())
+            owner.append(np.repeat(index[interval[chosen]], unit_nodes.size))
+    return np.concatenate(nodes), np.concatenate(weights), np.concatenate(owner)
+
+
+def _cut(
+    low: np.ndarray, high: np.ndarray, edges: np.ndarray, breaks: np.ndarray, first: np.ndarray, count: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(left, right, interval)`` of the pieces: the panels' edges and the breaks inside, sorted."""
+    order = np.argsort(low, kind="stable")
+    if np.all(low[order][1:] >= high[order][:-1]):
+        # disjoint intervals (the usual case): one sort, the pieces in the gaps between them dropped
+        inside = np.arange(count.sum()) + np.repeat(first - (np.cumsum(count) - count), count)
+        points = np.sort(np.concatenate([edges.ravel(), breaks[inside]]))
+        left, right = points[:-1], points[1:]
+        keep = right > left
+        left, right = left[keep], right[keep]
+        middle = 0.5 * (left + right)
+        sorted_high = high[order]
+        position = np.minimum(np.searchsorted(sorted_high, middle), low.size - 1)
+        interval = order[position]
+        keep = (low[interval] <= middle) & (middle <= high[interval])
+        return left[keep], right[keep], interval[keep]
+    lefts, rights, intervals = [], [], []
+    for i in range(low.size):
+        points = np.sort(np.concatenate([edges[i], breaks[first[i] : first[i] + count[i]]]))
+        keep = points[1:] > points[:-1]
+        lefts.append(points[:-1][keep])
+        rights.append(points[1:][keep])
+        intervals.append(np.full(int(keep.sum()), i))
+    return np.concatenate(lefts), np.concatenate(rights), np.concatenate(intervals)
+
+
+def expert_quadrature(
+    low: float, high: float, panels: int = EXPERT_PANELS, breaks: Sequence[float] | np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Composite Gauss-Legendre nodes and weights on ``[low, high]`` (empty weights if high <= low).
+
+    ``panels`` equal panels of :data:`QUADRATURE_NODES` nodes; with ``breaks`` (phases where
+    the integrand may be non-smooth: spline knots, sample phases, the points of a tabulated
+    desired value, where a demonstration's range ends) inside the interval, the panels are cut
+    further at each and every piece gets :data:`PIECE_NODES` nodes: exact for an integrand
+    that is a polynomial of degree up to 7 between consecutive breaks.
+    """
     if high <= low:
         return np.full(QUADRATURE_NODES * panels, low), np.zeros(QUADRATURE_NODES * panels)
-    edges = np.linspace(low, high, panels + 1)
-    half = 0.5 * np.diff(edges)
-    nodes = (edges[:-1, None] + half[:, None] * (_GL_NODES[None, :] + 1.0)).ravel()
-    return nodes, (half[:, None] * _GL_WEIGHTS[None, :]).ravel()
+    nodes, weights, _ = _expert_rule([[(low, high)]], _sorted_breaks(breaks), panels)
+    return nodes.copy(), weights.copy()
 
 
-def basis_integrals(residual: Residual, intervals: Sequence[Sequence[tuple[float, float]]]) -> np.ndarray:
+def basis_integrals(
+    residual: Residual,
+    intervals: Sequence[Sequence[tuple[float, float]]],
+    breaks: Sequence[float] | np.ndarray | None = None,
+) -> np.ndarray:
     """``integral (g - v)^2 dx`` for several bases, with one call of ``residual``.
 
     Parameters
@@ -89,32 +193,29 @@ def basis_integrals(residual: Residual, intervals: Sequence[Sequence[tuple[float
         ``x -> g(x) - v(x)``, phases shape (m,) to shape (m,).
     intervals : sequence of K sequences of ``(low, high)``
         The pieces each basis integrates over (empty pieces and empty lists give 0).
+    breaks : array of phases, optional
+        Where ``g - v`` may be non-smooth (kinks, jumps, spline knots; see
+        :func:`expert_quadrature`): the composite rule cuts its panels there, so that
+        a piecewise polynomial integrand is integrated exactly.
 
     Returns
     -------
     array, shape (K,)
     """
-    nodes, weights, owner = [], [], []
-    for index, pieces in enumerate(intervals):
-        for low, high in pieces:
-            if high <= low:
-                continue
-            x, w = expert_quadrature(low, high)
-            nodes.append(x)
-            weights.append(w)
-            owner.append(np.full(x.size, index))
-    if not nodes:
+    nodes, weights, owner = _expert_rule(intervals, _sorted_breaks(breaks), EXPERT_PANELS)
+    if not nodes.size:
         return np.zeros(len(intervals))
-    values = np.asarray(residual(np.concatenate(nodes)), dtype=float)
-    owner = np.concatenate(owner)
-    weights = np.concatenate(weights)
-    # one dot product per basis (not a scatter-add): the same sum, in the same order, for one interval
-    return np.array([weights[owner == k] @ values[owner == k] ** 2 for k in range(len(intervals))])
+    values = np.asarray(residual(nodes), dtype=float)
+    # each basis' sum in the order of its own nodes: the same for one interval alone or among others
+    return np.bincount(owner, weights * values**2, minlength=len(intervals))
 
 
-def basis_integral(residual: Residual, low: float, high: float) -> float:
-    """``integral over [low, high] of (g - v)^2 dx`` (0 for an empty interval)."""
-    return float(basis_integrals(residual, [[(low, high)]])[0])
+def basis_integral(
+    residual: Residual, low: float, high: float, breaks: Sequence[float] | np.ndarray | None = None
+) -> float:
+    """``integral over [low, high] of (g - v)^2 dx`` (0 for an empty interval; ``breaks`` as
+    in :func:`basis_integrals`)."""
+    return float(basis_integrals(residual, [[(low, high)]], breaks)[0])
 
 
 def characteristic_quadratic(
@@ -244,3 +345,7 @@ class CharacteristicObjective(BasisObjective):
     def expert_desired(self, basis: Basis, space: CharacteristicSpace, x: np.ndarray) -> np.ndarray:
         """The space's tabulated desired value, the one the model side (the QP) uses."""
         return space.desired(basis, x)
+
+    def desired_breakpoints(self, basis: Basis, space: CharacteristicSpace) -> np.ndarray:
+        """Where the space's tabulated desired value may be non-smooth (its table's points)."""
+        return np.asarray(space.desired_breakpoints(basis), dtype=float)

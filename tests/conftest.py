@@ -11,23 +11,10 @@ from __future__ import annotations
 
 import pytest
 
-#: Case id -> why it fails (numbers from the reference demonstrations, synthetic lateral raise).
-_TABLES = (
-    "the expert side integrates by composite Gauss-Legendre (8 panels of 8 nodes, psmkit.objectives."
-    "expert_quadrature), while these integrands are piecewise linear with more kinks than nodes (the "
-    "tabulated desired values, 48 points per segment, and sampled signals): within 0.1% asked, "
-)
-
-#: Case id -> why it fails (numbers from the reference demonstrations, synthetic lateral raise).
-KNOWN_FAILURES: dict[str, str] = {
-    "objective:effort:expert_side": _TABLES + "off by up to 1.8% (effort[0])",
-    "objective:direction:expert_side": _TABLES + "off by up to 0.67% (direction[lateral_1][4])",
-    "objective:axial_change:expert_side": _TABLES + "off by up to 0.31% (axial_change[4])",
-    "objective:acceleration_profile:expert_side": _TABLES + "off by up to a few % (acceleration_profile)",
-    "objective:speed_profile:expert_side": _TABLES + "off by up to a few % (speed_profile)",
-    "objective:trunk_tilt:expert_side": _TABLES + "off by up to 11% of a near-zero integral (trunk_tilt[0], a sampled signal)",
-    "objective:trunk_lean:expert_side": _TABLES + "off by up to a few % of near-zero integrals (trunk_lean, sampled signals)",
-}
+#: Case id -> why it fails (none now: the expert side's quadrature cuts its panels at the
+#: integrands' breakpoints, so the expert_side cases of effort, direction, axial_change,
+#: acceleration_profile, speed_profile, trunk_tilt and trunk_lean that were listed here pass).
+KNOWN_FAILURES: dict[str, str] = {}
 
 
 #: Plugins whose contracts do not apply to the built-in raises, by the test that checks

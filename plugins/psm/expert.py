@@ -66,6 +66,30 @@ class ExpertCurves:
         self._lateral = [_Column(spline, i) for i in range(lateral.shape[1])]
         self._energy = _Column(spline, lateral.shape[1])
         self._held = lateral[[0, -1]]
+        self._breakpoints: np.ndarray | None = None
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        """Where a characteristic may be non-smooth: the splines' knots (the grid, the ends of the
+        own range included: there the curves come to rest) and where the ``xdot^2`` spline changes
+        sign (the kinetic energy and the speed are clipped at 0 there)."""
+        if self._breakpoints is None:
+            knots = np.unique(self._energy.spline.t)
+            energy = self._energy(knots)
+            change = np.flatnonzero(energy[:-1] * energy[1:] < 0)
+            roots = [np.zeros(0)]
+            if change.size:
+                # one cubic between consecutive knots: through 4 of its values, then its roots there
+                a, width = knots[change], np.diff(knots)[change]
+                tau = np.linspace(0.0, 1.0, 4)
+                values = self._energy((a[:, None] + width[:, None] * tau).ravel()).reshape(change.size, 4)
+                coefficients = np.linalg.solve(np.vander(tau, 4), values.T).T
+                for start, span, c in zip(a, width, coefficients):
+                    r = np.roots(c)
+                    r = r[np.abs(r.imag) < 1e-12].real
+                    roots.append(start + span * r[(r > 0) & (r < 1)])
+            self._breakpoints = np.union1d(knots, np.concatenate(roots))
+        return self._breakpoints
 
     def __call__(self, characteristic: str, dim: int | None, x: np.ndarray) -> np.ndarray:
         """Values at phases x (shape (m,)); rest outside the own range."""

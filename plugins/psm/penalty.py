@@ -429,6 +429,9 @@ class PSMPenalty(psmkit.Evaluator):
                         else self._person_mean([self._values(key, o, x) for o in others], rest_people)
                     ),
                     scalar_desired=desired_scalars,
+                    desired_breaks=lambda key, others=others: (
+                        self.grid if key in fixed else np.concatenate([self._value_breaks(key, o) for o in others])
+                    ),
                 )
         spread = shrunk_spread(loo, [e.group for e in entries], self.options["shrinkage"])
         self.spread = self._tolerated(spread) if self.anatomical else self._floored(spread, demos)
@@ -619,6 +622,15 @@ class PSMPenalty(psmkit.Evaluator):
         points = sorted({low, high, *(b for b in breaks if low < b < high)})
         return list(zip(points[:-1], points[1:]))
 
+    def _value_breaks(self, key: int, demo: psmkit.Demonstration) -> np.ndarray:
+        """Where a key's characteristic of the demonstration may be non-smooth (the quadrature cuts there)."""
+        if demo in self._static:
+            return np.zeros(0)
+        source = self.keys[key][0]
+        if source < 0:
+            return np.asarray(self.space.breakpoints(demo), dtype=float)
+        return np.asarray(self.families[source].breakpoints(self._family_basis(key), self.space, demo), dtype=float)
+
     def _basis_values(
         self,
         demo: psmkit.Demonstration,
@@ -626,19 +638,31 @@ class PSMPenalty(psmkit.Evaluator):
         desired: Any = None,
         scalar_desired: np.ndarray | None = None,
         skip: set[int] = frozenset(),
+        desired_breaks: Any = None,
     ) -> np.ndarray:
-        """``J_b(d)`` of every entry over ``domain``, shape (K,); NaN for skipped families."""
+        """``J_b(d)`` of every entry over ``domain``, shape (K,); NaN for skipped families.
+
+        ``desired(key, x)`` is the desired value (default: the tables) and ``desired_breaks(key)``
+        where it may be non-smooth (default: the tables' grid).
+        """
         desired = desired or self._table
+        desired_breaks = desired_breaks or (lambda key: self.grid)
         own = self._own_range(demo)
         breaks = (*own, *self.training_range)
         values = np.zeros(len(self.entries))
+        unions: dict[tuple[bytes, bytes], np.ndarray] = {}  # characteristics of one demonstration share them
         for key, members in self._by_key.items():
             if self.keys[key][0] in skip:
                 values[[i for i, _ in members]] = np.nan
                 continue
             pieces = [self._intervals(e.segment, domain, breaks) for _, e in members]
+            own_breaks, desired_at = self._value_breaks(key, demo), np.asarray(desired_breaks(key), dtype=float)
+            tag = (own_breaks.tobytes(), desired_at.tobytes())
+            if tag not in unions:
+                unions[tag] = np.union1d(own_breaks, desired_at)
             integrals = basis_integrals(
-                lambda x, key=key: self._deviation(key, demo, x, self._values(key, demo, x), desired(key, x)), pieces
+                lambda x, key=key: self._deviation(key, demo, x, self._values(key, demo, x), desired(key, x)), pieces,
+                unions[tag],
             )
             if self.anatomical:  # the mean over the segment: comparable with a tolerance in the deviation's unit
                 integrals = integrals / np.array([self._segment_width(e.segment) for _, e in members])

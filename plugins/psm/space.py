@@ -244,6 +244,11 @@ class PSMSpace(CharacteristicSpace):
     def expert_values(self, demo: Demonstration, characteristic: str, dim: int | None, x: np.ndarray) -> np.ndarray:
         return self.curves(demo)(characteristic, dim, np.atleast_1d(x))
 
+    def breakpoints(self, demo: Demonstration) -> np.ndarray:
+        """The knots of the demonstration's expert splines (the ends of its own range included) and
+        where its ``xdot^2`` spline changes sign (:attr:`ExpertCurves.breakpoints`)."""
+        return self.curves(demo).breakpoints
+
     def segment_domain(
         self,
         segment: int,
@@ -285,6 +290,22 @@ class PSMSpace(CharacteristicSpace):
             if context.timing_ends is not None and context.timing_ends[2] > 0:
                 values = self._blend_ends(basis, np.asarray(x, dtype=float), values, context)
         return values
+
+    def desired_breakpoints(self, basis: Basis) -> np.ndarray:
+        """The desired table's grid points (mapped as :meth:`desired` maps them) and, for blended
+        timing targets, where the blends begin and end."""
+        grid = self._desired_grid
+        context = self.context
+        timing = basis.name in self._timing_scaled and context is not None
+        if timing and context.reference_range is not None and context.x_goal > context.x_start:
+            low, high = context.reference_range
+            if high > low:
+                grid = context.x_start + (grid - low) * (context.x_goal - context.x_start) / (high - low)
+        if timing and context.timing_ends is not None and context.timing_ends[2] > 0:
+            width = context.timing_ends[2]
+            ends = [context.x_start, context.x_start + width, context.x_goal - width, context.x_goal]
+            grid = np.concatenate([grid, ends])
+        return np.asarray(grid, dtype=float)
 
     @staticmethod
     def _blend_ends(basis: Basis, x: np.ndarray, values: np.ndarray, context: Context) -> np.ndarray:

@@ -147,12 +147,13 @@ class PSMWeightProblem(WeightLearningProblem):
                     values[d, k] = (family.value(basis, space, demo) - target) ** 2
                 else:
                     low, high = space.segment_domain(basis.segment, demo=demo)
+                    breaks = np.concatenate([family.breakpoints(basis, space, d) for d in (demo, *others)])
                     values[d, k] = basis_integral(
                         lambda x, family=family, basis=basis, demo=demo, others=others: (
                             family.values(basis, space, demo, x)
                             - np.mean([family.values(basis, space, o, x) for o in others], axis=0)
                         ),
-                        low, high,
+                        low, high, breaks,
                     )
         return values
 
