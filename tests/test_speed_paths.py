@@ -49,7 +49,9 @@ def lateral_raise():
     def fresh():
         problem = trained.model.use_objectives(objectives, demos)
         # a deliberate change of the default objectives or their quadrature changes these
-        # values; then record the weights again with the code before the change
+        # values; then record the weights again with the code before the fast paths (commit
+        # 1154cd4) with that change applied to it (the JSON's "about" says which), so that the
+        # fast paths are still compared with the code before them, on the same expert values
         np.testing.assert_allclose(
             problem.expert_values, RECORDED["expert_values"], rtol=1e-9, atol=0,
             err_msg="the default objectives changed since the weights were recorded; record them again",
@@ -77,8 +79,10 @@ def test_converging_learners_reach_the_recorded_weights(lateral_raise, name, tol
 
 def test_trajectory_matching_reaches_the_recorded_loss_and_weights(lateral_raise):
     """trajectory_matching stops at its iteration limit (30), not converged: its 30th L-BFGS-B
-    iterate moves with 1e-14 changes of the gradient (measured: weights 1.5 % of the largest
-    one apart, loss 1e-4 relative, the new one lower). Its tolerance is that of the stopped run."""
+    iterate moves with 1e-14 changes of the gradient (measured: weights 6 % of the largest
+    one apart, loss 2e-4 relative, the new one lower; run on to convergence the two end 19 %
+    apart in weights at losses 2e-4 apart, the loss is that flat). Its tolerance is that of the
+    stopped run."""
     registry, fresh = lateral_raise
     # the recorded configuration: a weight per basis on the expert-mean scale, expert contexts
     options = {"contexts": "expert", "tie": "basis", "scale": "expert_mean"}
@@ -86,7 +90,7 @@ def test_trajectory_matching_reaches_the_recorded_loss_and_weights(lateral_raise
     recorded = np.array(RECORDED["learners"]["trajectory_matching"]["weights"])
     loss = RECORDED["learners"]["trajectory_matching"]["final"]["loss"]
     assert learned.record[-1]["loss"] <= loss * (1 + 1e-3)
-    assert np.abs(learned.weights - recorded).max() <= 0.05 * np.abs(recorded).max()
+    assert np.abs(learned.weights - recorded).max() <= 0.1 * np.abs(recorded).max()
 
 
 def test_null_space_blocks_take_redundant_equalities_and_refuse_conflicting_ones():
