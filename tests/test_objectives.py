@@ -17,7 +17,16 @@ from scipy.integrate import quad
 
 import psmkit
 from psmkit.errors import ConfigError
-from psmkit.objectives import QUADRATURE_NODES, CharacteristicObjective, segment_quadrature
+from psmkit.objectives import (
+    EXPERT_PANELS,
+    QUADRATURE_NODES,
+    CharacteristicObjective,
+    basis_integral,
+    basis_integrals,
+    expert_quadrature,
+    segment_quadrature,
+)
+from psmkit.testing import adaptive_integral
 from psmkit_plugins.psm import PhaseSpaceModel
 from psmkit_plugins.table1 import Curvature, Direction, Discomfort, Effort, KineticEnergy
 
@@ -55,6 +64,54 @@ def test_segment_quadrature_is_exact_up_to_degree_15(degree):
     antiderivative = np.polynomial.polynomial.polyint(coefficients)
     exact = np.polynomial.polynomial.polyval(1.3, antiderivative) - np.polynomial.polynomial.polyval(-0.4, antiderivative)
     assert weights @ np.polynomial.polynomial.polyval(nodes, coefficients) == pytest.approx(exact, rel=1e-13, abs=1e-13)
+
+
+def _piecewise_cubic(seed: int, low: float, high: float, pieces: int):
+    """A random discontinuous piecewise cubic on [low, high] and its breaks."""
+    rng = np.random.default_rng(seed)
+    breaks = np.sort(rng.uniform(low, high, pieces - 1))
+    coefficients = rng.normal(size=(pieces, 4))
+
+    def f(x):
+        piece = np.searchsorted(breaks, x, side="right")
+        return np.sum(coefficients[piece] * np.asarray(x)[:, None] ** np.arange(4), axis=1)
+
+    def exact(a, b):  # integral of f^2 over [a, b], piece by piece
+        edges = np.concatenate([[a], breaks[(breaks > a) & (breaks < b)], [b]])
+        total = 0.0
+        for left, right in zip(edges[:-1], edges[1:]):
+            c = coefficients[np.searchsorted(breaks, 0.5 * (left + right), side="right")]
+            square = np.polynomial.polynomial.polyint(np.polynomial.polynomial.polymul(c, c))
+            total += np.polynomial.polynomial.polyval(right, square) - np.polynomial.polynomial.polyval(left, square)
+        return total
+
+    return f, breaks, exact
+
+
+def test_expert_quadrature_is_exact_between_breakpoints():
+    """A piecewise cubic squared (degree 6) with jumps: exact once the breaks are given, not without."""
+    f, breaks, exact = _piecewise_cubic(1, -0.3, 1.2, 37)
+    intervals = [[(-0.3, 0.1), (0.1, 0.5)], [], [(0.7, 0.7)], [(0.45, 1.2)], [(0.2, 0.9)]]  # overlapping too
+    expected = [sum(exact(a, b) for a, b in pieces if b > a) for pieces in intervals]
+    np.testing.assert_allclose(basis_integrals(f, intervals, breaks), expected, rtol=1e-12, atol=1e-14)
+    for pieces, value in zip(intervals, expected):
+        assert sum(basis_integral(f, a, b, breaks) for a, b in pieces) == pytest.approx(value, rel=1e-12, abs=1e-14)
+    assert not np.allclose(basis_integrals(f, intervals), expected, rtol=1e-6)
+    nodes, weights = expert_quadrature(-0.3, 1.2, breaks=breaks)
+    assert weights @ f(nodes) ** 2 == pytest.approx(exact(-0.3, 1.2), rel=1e-12)
+
+
+def test_expert_quadrature_without_breakpoints_is_8_panels_of_8_nodes():
+    nodes, weights = expert_quadrature(0.2, 1.8)
+    assert nodes.size == EXPERT_PANELS * QUADRATURE_NODES
+    for panel in range(EXPERT_PANELS):
+        low = 0.2 + 1.6 * panel / EXPERT_PANELS
+        x, w = segment_quadrature(low, low + 1.6 / EXPERT_PANELS)
+        np.testing.assert_allclose(nodes[panel * QUADRATURE_NODES : (panel + 1) * QUADRATURE_NODES], x, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(weights[panel * QUADRATURE_NODES : (panel + 1) * QUADRATURE_NODES], w, rtol=1e-13)
+    # breaks outside the interval change nothing
+    outside, _ = expert_quadrature(0.2, 1.8, breaks=[-1.0, 0.2, 1.8, 3.0])
+    np.testing.assert_array_equal(outside, nodes)
 
 
 def test_segment_quadrature_of_an_empty_interval_is_zero():
@@ -117,12 +174,14 @@ def test_expert_side_integrates_the_demonstrations_own_characteristic(fitted, th
         if basis.dim not in (None, 2):
             continue
         low, high = space.segment_domain(basis.segment, demo=demo)
-        x = np.linspace(low, high, 4001)
-        values = space.expert_values(demo, basis.characteristic, basis.dim, x) - space.desired(basis, x)
-        reference = float(np.sum(np.diff(x) * 0.5 * (values[1:] ** 2 + values[:-1] ** 2)))
-        # The expert curves are splines with 200 knots: 8 nodes per segment are not exact
-        # (measured 0.4 % off at most, on a curvature basis).
-        assert family.expert_value(basis, space, demo) == pytest.approx(reference, rel=1e-2, abs=1e-12), basis.name
+        reference = adaptive_integral(
+            lambda x, basis=basis: (space.expert_values(demo, basis.characteristic, basis.dim, x) - space.desired(basis, x)) ** 2,
+            low, high,
+        )
+        # The expert curves are cubic splines with 200 knots, the desired values tables: the
+        # quadrature cuts at both (and where xdot^2 changes sign), so it is exact up to round-off
+        # and the reference's own tolerance (8 panels of 8 nodes were 0.4 % off, on curvature).
+        assert family.expert_value(basis, space, demo) == pytest.approx(reference, rel=1e-7, abs=1e-14), basis.name
 
 
 def test_expert_desired_value_is_the_mean_training_characteristic(fitted, therapist):
