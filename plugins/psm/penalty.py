@@ -429,8 +429,12 @@ class PSMPenalty(psmkit.Evaluator):
                         else self._person_mean([self._values(key, o, x) for o in others], rest_people)
                     ),
                     scalar_desired=desired_scalars,
+                    # the others' mean jumps where their ranges end (their characteristics come to
+                    # rest); its kinks at every other's samples or knots are 1/M each and resolved
+                    # by the pieces between the table's points and the demonstration's own breaks
+                    # (spreads 2e-6 from cutting at all of them, which made a cohort's fit 4x slower)
                     desired_breaks=lambda key, others=others: (
-                        self.grid if key in fixed else np.concatenate([self._value_breaks(key, o) for o in others])
+                        self.grid if key in fixed else np.concatenate([self.grid, *(self._own_range(o) for o in others)])
                     ),
                 )
         spread = shrunk_spread(loo, [e.group for e in entries], self.options["shrinkage"])

@@ -147,7 +147,9 @@ class PSMWeightProblem(WeightLearningProblem):
                     values[d, k] = (family.value(basis, space, demo) - target) ** 2
                 else:
                     low, high = space.segment_domain(basis.segment, demo=demo)
-                    breaks = np.concatenate([family.breakpoints(basis, space, d) for d in (demo, *others)])
+                    # its own breaks, and where the others' mean jumps (their ranges end; their
+                    # other kinks are 1/N each, resolved by the pieces between its own breaks)
+                    breaks = np.concatenate([family.breakpoints(basis, space, demo), *(space.own_range(o) for o in others)])
                     values[d, k] = basis_integral(
                         lambda x, family=family, basis=basis, demo=demo, others=others: (
                             family.values(basis, space, demo, x)
