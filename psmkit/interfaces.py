@@ -419,7 +419,9 @@ class BasisObjective(_Named, ABC):
         """``J^e_b(d)``: the basis integral over the demonstration's own characteristic.
 
         ``domain`` overrides the integration range (default: the demonstration's own).
-        Scalar families give ``(value - v)^2``.
+        The quadrature cuts at :meth:`breakpoints` and :meth:`desired_breakpoints`, so that it
+        is exact where the integrand is a polynomial between them. Scalar families give
+        ``(value - v)^2``.
         """
         missing = self.missing_signals(demo)
         if missing:

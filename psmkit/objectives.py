@@ -4,7 +4,8 @@ The computations every basis shares live here, once:
 
 - :func:`basis_integral` / :func:`basis_integrals`: the expert side
   ``J_b = integral over an interval of (g(x) - v(x))^2 dx`` by composite
-  Gauss-Legendre quadrature (one basis, or many evaluated with one call of the residual);
+  Gauss-Legendre quadrature cut at the integrand's breakpoints, exact for a
+  piecewise polynomial (one basis, or many evaluated with one call of the residual);
 - :func:`characteristic_quadratic`: the model side, ``(L, r)`` with
   ``integral (f(x) - v(x))^2 dx = ||L p - r||^2`` for ``f(x) = A(x) p + b(x)``;
 - :func:`shrunk_spread`: the leave-one-out spread of each basis over training
