@@ -147,12 +147,15 @@ class PSMWeightProblem(WeightLearningProblem):
                     values[d, k] = (family.value(basis, space, demo) - target) ** 2
                 else:
                     low, high = space.segment_domain(basis.segment, demo=demo)
+                    # its own breaks, and where the others' mean jumps (their ranges end; their
+                    # other kinks are 1/N each, resolved by the pieces between its own breaks)
+                    breaks = np.concatenate([family.breakpoints(basis, space, demo), *(space.own_range(o) for o in others)])
                     values[d, k] = basis_integral(
                         lambda x, family=family, basis=basis, demo=demo, others=others: (
                             family.values(basis, space, demo, x)
                             - np.mean([family.values(basis, space, o, x) for o in others], axis=0)
                         ),
-                        low, high,
+                        low, high, breaks,
                     )
         return values
 
