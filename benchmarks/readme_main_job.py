@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -28,22 +27,32 @@ from docs_blocks import write_block  # noqa: E402
 
 #: The README blocks this script writes: each run's output and its wall time.
 BLOCKS = ("main-job", "main-job-time", "own-recordings", "own-recordings-time")
-#: Lines of the live progress display, not of the result.
-PROGRESS = re.compile(r"^\s*(training|grading|reproducing|learning|exercises|[━╸ ]+\d|\S+ \d+/\d+)|━")
+#: The run directory, replaced by ``outputs/<date>/<time>`` in the output shown.
+RUN_DIR = "outputs/DATE/TIME"
+#: A table's border starts with a box-drawing corner; a progress bar's last state starts with its label.
+TABLE_BORDER = tuple("┏┡┗└┌├╇")
+
+
+def _progress(line: str) -> bool:
+    """A progress bar's line (its bar drawn with heavy horizontals, not a table border)."""
+    return ("━" in line or "╺" in line or "╸" in line) and not line.lstrip().startswith(TABLE_BORDER)
 
 
 def run(overrides: list[str]) -> tuple[str, float]:
     """The command's kept output and its wall time [s]."""
     with tempfile.TemporaryDirectory() as directory:
-        command = ["psmkit", "run", *overrides, f"hydra.run.dir={directory}"]
+        # the psmkit of this interpreter's environment, as a user's shell would find it
+        beside = Path(sys.executable).parent / "psmkit"
+        # a run directory named like Hydra's default, relative to the working directory as a user's is
+        command = [str(beside) if beside.exists() else "psmkit", "run", *overrides, f"hydra.run.dir={RUN_DIR}"]
         environment = {**os.environ, "COLUMNS": "100", "TERM": "dumb"}
         began = time.perf_counter()
-        result = subprocess.run(command, capture_output=True, text=True, env=environment, check=False)
+        result = subprocess.run(command, capture_output=True, text=True, env=environment, cwd=directory, check=False)
         wall = time.perf_counter() - began
         if result.returncode != 0:
             raise SystemExit(f"psmkit run failed ({result.returncode}):\n{result.stderr[-3000:]}")
-        lines = [line.rstrip() for line in result.stdout.replace(directory, "outputs/<date>/<time>").splitlines()]
-    kept = [line for line in lines if line.strip() and not PROGRESS.search(line)]
+        lines = [line.rstrip() for line in result.stdout.replace(RUN_DIR, "outputs/<date>/<time>").splitlines()]
+    kept = [line for line in lines if line.strip() and not _progress(line)]
     return "\n".join(kept), wall
 
 

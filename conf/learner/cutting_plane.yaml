@@ -1,5 +1,5 @@
 # Sum-to-one weights (over bases scaled to the expert's mean value), solved
-# exactly by a cutting-plane LP (HiGHS through CVXPY) with in-out smoothing;
+# exactly by a cutting-plane LP (built once in HiGHS) with in-out smoothing;
 # stops when the LP bound is within tolerance of the best objective found.
 name: cutting_plane
 tolerance: 1.0e-3
