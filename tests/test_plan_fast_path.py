@@ -42,7 +42,9 @@ def _plan_both(model: PhaseSpaceModel, start, goal, reference_solver: str = "pro
 
 def _assert_agree(fast, reference):
     objective = reference.info["objective"]
-    assert abs(fast.info["objective"] - objective) <= 1e-6 * abs(objective)
+    # 1e-6 relative; the floor is ProxQP's absolute tolerance on objectives near zero (a model
+    # whose anchored path targets the demonstration reproduces almost exactly: 3.6e-7)
+    assert abs(fast.info["objective"] - objective) <= 1e-6 * abs(objective) + 1e-10
     assert np.abs(fast.p - reference.p).max() <= 1e-5
     assert fast.info["stages"] == reference.info["stages"]
 
@@ -59,7 +61,10 @@ def test_fast_plan_agrees_with_the_cvxpy_reference_on_every_builtin_exercise(tra
 @pytest.mark.parametrize("exercise", ("shoulder_press", "scaption"))
 def test_fast_plan_agrees_under_a_phase_speed_limit(trained, exercise):
     model, demos = trained[exercise]
-    fast, reference = _plan_both(model, demos[0].q_smooth[0], demos[0].q_smooth[-1], constraints=[PhaseVelocityLimit(1.0)])
+    # Clarabel as the reference: CVXPY's ProxQP stops 2e-5 of the objective above the optimum here
+    fast, reference = _plan_both(
+        model, demos[0].q_smooth[0], demos[0].q_smooth[-1], reference_solver="clarabel", constraints=[PhaseVelocityLimit(1.0)]
+    )
     _assert_agree(fast, reference)
     assert fast.info["timing_scale"] == reference.info["timing_scale"] < 1.0
 

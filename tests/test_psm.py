@@ -149,7 +149,7 @@ def recover(known_psm, bandwidth: float | None):
     # Exact recovery tests the optimisation itself: the timing targets stay on the phase axis they
     # were learned on (mapping them onto the raw first-to-last-sample range shifts them by the
     # smoother's end effect, 1% of the knots).
-    model = PhaseSpaceModel(map_timing_targets=False, timing_targets="phase", timing_blend=0.0).fit([demo])
+    model = PhaseSpaceModel(map_timing_targets=False, anchor_path=False, timing_targets="phase", timing_blend=0.0).fit([demo])
     options = {} if bandwidth is None else {"expert_bandwidth": bandwidth}
     model.space = PSMSpace(PhaseTransform(V, cuts), 4, **options)  # the generating frame and cut points
     model.use_objectives(table1_expert(), [demo])  # desired = this demonstration, normalised weights

@@ -19,6 +19,10 @@ verify_points: 200       # points per segment where the constraint rows are veri
 # range as the same motion over a longer or shorter range (same duration); off
 # keeps them on the phase axis they were learned on (docs/psm.md).
 map_timing_targets: true
+# Anchor the expert path targets (position, direction) on each reproduction's own
+# start and goal: the therapist's shape carried from a new person's start to their
+# goal, which lie off the therapist's path (docs/psm.md).
+anchor_path: true
 # Where the expert timing targets come from: "progress" (the training
 # demonstrations' mean progress in normalised time, laid over their phase range in
 # their mean duration) or "phase" (the mean of their xdot^2(x) and u(x) at equal

@@ -89,6 +89,7 @@ class PhaseSpaceModel(TrajectoryModel):
         terminal_stiffness: float | None = None,
         verify_points: int = 200,
         map_timing_targets: bool = True,
+        anchor_path: bool = True,
         timing_targets: str = "progress",
         timing_blend: float = 0.05,
         handover_fraction: float = 0.005,
@@ -111,7 +112,7 @@ class PhaseSpaceModel(TrajectoryModel):
             control_rate=float(control_rate), positivity_points=int(positivity_points), solver=solver,
             min_energy=float(min_energy), max_reversal=float(max_reversal), min_alignment=float(min_alignment),
             settle_tolerance=float(settle_tolerance), verify_points=int(verify_points),
-            map_timing_targets=bool(map_timing_targets),
+            map_timing_targets=bool(map_timing_targets), anchor_path=bool(anchor_path),
             timing_targets=str(timing_targets), timing_blend=float(timing_blend),
             handover_fraction=float(handover_fraction),
             terminal_stiffness=None if terminal_stiffness is None else float(terminal_stiffness),
@@ -168,7 +169,11 @@ class PhaseSpaceModel(TrajectoryModel):
         grid = space.desired_grid()
         tables, self.reference_phase_range = self.desired_tables(pairs, demos, grid)
         timing = [b.name for _, b in pairs if b.characteristic in ("effort", "kinetic_energy")]
-        space.set_desired(grid, tables, timing)
+        path = [
+            b.name for f, b in pairs
+            if f.desires_expert_mean and b.dim is not None and b.characteristic in ("position", "direction")
+        ]
+        space.set_desired(grid, tables, timing, path)
         self.bases = [b for _, b in pairs]
         self._pairs = pairs
         problem = PSMWeightProblem(self, pairs, list(demos))
@@ -513,7 +518,30 @@ class PhaseSpaceModel(TrajectoryModel):
                 goal_excess = float(target[1]) - max(float(space.transform.to_phase(goal_velocity)[0]), 0.0) ** 2
             width = self.options["timing_blend"] * (context.x_goal - context.x_start)
             bound = bound.with_timing_ends(float(target[0]) - context.energy_start, goal_excess, width)
+        if self.options["anchor_path"]:
+            anchors = self._path_anchors(bound, start, goal)
+            if anchors is not None:
+                bound = bound.with_path_anchors(*anchors)
         return bound
+
+    def _path_anchors(
+        self, bound: PSMSpace, start: np.ndarray, goal: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """How far ``start`` and ``goal`` (shape (n,) [rad]; None: the mean goal) lie from the expert
+        path in each lateral coordinate, shape (n - 1,) each; None without expert path targets."""
+        space = self._require_space()
+        path = {b.dim: b for b in self.bases if b.name in space._path_anchored and b.characteristic == "position"}
+        if not path:
+            return None
+        context = bound.context
+        lateral_start = space.transform.to_phase(start)[1:]
+        lateral_goal = space.transform.to_phase(self.mean_goal if goal is None else goal)[1:]
+        a, b = np.zeros(space.n_lateral), np.zeros(space.n_lateral)
+        for dim, basis in path.items():
+            table = space._desired[basis.name]
+            a[dim] = lateral_start[dim] - float(np.interp(context.x_start, space._desired_grid, table))
+            b[dim] = lateral_goal[dim] - float(np.interp(context.x_goal, space._desired_grid, table))
+        return a, b
 
     def _solve_refined(
         self,
@@ -734,6 +762,7 @@ class PhaseSpaceModel(TrajectoryModel):
             "reference_phase_range": list(self.reference_phase_range),
             "weights_learner": self.weights_learner,
             "timing_bases": sorted(space._timing_scaled),
+            "path_bases": sorted(space._path_anchored),
             "families": [f.name for f in self.families] or list(self._recorded_families),
             "bases": [
                 {"name": b.name, "group": b.group, "characteristic": b.characteristic, "segment": b.segment,
@@ -750,6 +779,7 @@ class PhaseSpaceModel(TrajectoryModel):
         # models saved before the progress timing targets keep the timing they were planned with
         options.setdefault("timing_targets", "phase")
         options.setdefault("timing_blend", 0.0)
+        options.setdefault("anchor_path", False)
         model = cls(**options)
         transform = PhaseTransform.from_data({k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("transform/")})
         model.space = PSMSpace(transform, model.options["order"])
@@ -764,6 +794,6 @@ class PhaseSpaceModel(TrajectoryModel):
         if model.bases:
             model.weights = arrays["weights"]
             tables = {b.name: row for b, row in zip(model.bases, arrays["desired"])}
-            model.space.set_desired(arrays["desired_grid"], tables, meta.get("timing_bases", []))
+            model.space.set_desired(arrays["desired_grid"], tables, meta.get("timing_bases", []), meta.get("path_bases", []))
         return model
 

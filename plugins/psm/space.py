@@ -46,6 +46,10 @@ class Context:
     #: own start and goal value, and the phase width over which the timing targets are blended
     #: onto those values (see :meth:`PSMSpace.with_timing_ends`).
     timing_ends: tuple[float, float, float] | None = None
+    #: (a, b), each shape (n - 1,): how far the reproduction's start (goal) lies from the expert
+    #: path in each lateral coordinate [rad]; the expert path targets are moved by
+    #: ``a + (b - a) s``, ``s`` the fraction of the phase range (see :meth:`PSMSpace.with_path_anchors`).
+    path_anchors: tuple[tuple[float, ...], tuple[float, ...]] | None = None
 
 
 class PSMSpace(CharacteristicSpace):
@@ -100,6 +104,7 @@ class PSMSpace(CharacteristicSpace):
         self._desired_grid = np.zeros(0)
         self._desired: dict[str, np.ndarray] = {}
         self._timing_scaled: set[str] = set()
+        self._path_anchored: set[str] = set()
 
     # -- layout ---------------------------------------------------------------------
     @property
@@ -154,6 +159,20 @@ class PSMSpace(CharacteristicSpace):
         """
         ends = (float(start_excess), float(goal_excess), float(width))
         return self._with_context(replace(self._require_context(), timing_ends=ends))
+
+    def with_path_anchors(self, start_offsets: Sequence[float], goal_offsets: Sequence[float]) -> PSMSpace:
+        """The same context with the expert path targets anchored on the reproduction's own start
+        and goal.
+
+        A new person's start and goal lie off the therapist's path (another build, posture or
+        plane). With ``a_i`` (``b_i``) the start's (goal's) lateral coordinate minus the expert
+        path's at the start (goal) phase [rad], the position targets of lateral coordinate i are
+        moved by ``a_i + (b_i - a_i) s`` and the direction targets by ``(b_i - a_i) / R``,
+        ``s = (x - x_start) / R``, ``R = x_goal - x_start``: the therapist's shape, carried from the
+        new start to the new goal (as a time-warped mean of the demonstrations would be).
+        """
+        anchors = (tuple(float(v) for v in start_offsets), tuple(float(v) for v in goal_offsets))
+        return self._with_context(replace(self._require_context(), path_anchors=anchors))
 
     def _with_context(self, context: Context) -> PSMSpace:
         """A shallow copy with another context: caches and desired tables stay shared."""
@@ -282,11 +301,17 @@ class PSMSpace(CharacteristicSpace):
         return float(low), float(max(high, low))
 
     # -- desired values -----------------------------------------------------------------
-    def set_desired(self, grid: np.ndarray, tables: dict[str, np.ndarray], timing: Sequence[str]) -> None:
-        """Tabulated desired values per basis name on a phase grid (shape (G,) and (G,) each)."""
+    def set_desired(
+        self, grid: np.ndarray, tables: dict[str, np.ndarray], timing: Sequence[str], path: Sequence[str] = ()
+    ) -> None:
+        """Tabulated desired values per basis name on a phase grid (shape (G,) and (G,) each);
+        ``timing``: the bases whose targets are timing targets (mapped, scaled, blended),
+        ``path``: the lateral position and direction bases whose targets are the expert path
+        (anchored on a reproduction's start and goal, :meth:`with_path_anchors`)."""
         self._desired_grid = np.asarray(grid, dtype=float)
         self._desired = {k: np.asarray(v, dtype=float) for k, v in tables.items()}
         self._timing_scaled = set(timing)
+        self._path_anchored = set(path)
 
     def desired(self, basis: Basis, x: np.ndarray) -> np.ndarray:
         table = self._desired.get(basis.name)
@@ -305,6 +330,16 @@ class PSMSpace(CharacteristicSpace):
             values = values * context.timing_scale
             if context.timing_ends is not None and context.timing_ends[2] > 0:
                 values = self._blend_ends(basis, np.asarray(x, dtype=float), values, context)
+        if (
+            context is not None and context.path_anchors is not None and basis.dim is not None
+            and basis.name in self._path_anchored and context.x_goal > context.x_start
+        ):
+            start, goal = context.path_anchors[0][basis.dim], context.path_anchors[1][basis.dim]
+            extent = context.x_goal - context.x_start
+            if basis.characteristic == "position":
+                values = values + start + (goal - start) * (np.asarray(x, dtype=float) - context.x_start) / extent
+            else:
+                values = values + (goal - start) / extent
         return values
 
     def desired_breakpoints(self, basis: Basis) -> np.ndarray:
