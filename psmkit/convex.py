@@ -93,8 +93,10 @@ def _osqp_polish_key() -> str:
 #: ``xdot^2 >= eps`` rows: with them, feasible PSM QPs came back "infeasible" or "unbounded".
 #: ``proxqp_cvxpy`` is the same ProxQP through CVXPY: a model planning with ``solver="proxqp"``
 #: solves its QPs with proxsuite directly (``psmkit_plugins.psm.fastqp``), ``proxqp_cvxpy``
-#: keeps the CVXPY model, the reference the fast path is tested against.
-_PROXQP_OPTIONS = {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 100000, "eps_primal_inf": 1e-10, "eps_dual_inf": 1e-10}
+#: keeps the CVXPY model, the reference the fast path is tested against. ``eps_abs`` 1e-11: with
+#: 1e-9, plans whose objective is near 1e-4 (path targets anchored on the start and goal) stopped
+#: 6e-5 of the objective above the optimum the other solvers agree on to 1e-9.
+_PROXQP_OPTIONS = {"eps_abs": 1e-11, "eps_rel": 0.0, "max_iter": 100000, "eps_primal_inf": 1e-10, "eps_dual_inf": 1e-10}
 SOLVERS: dict[str, tuple[str | PROXQP, dict]] = {
     "proxqp": (ProxQPSolver(), dict(_PROXQP_OPTIONS)),
     "proxqp_cvxpy": (ProxQPSolver(), dict(_PROXQP_OPTIONS)),
