@@ -20,7 +20,7 @@ def lateral_raise():
 
 def test_the_targets_move_by_the_start_and_goal_offsets_linearly_in_phase(lateral_raise):
     _, training = lateral_raise
-    model = psmkit.train(training, evaluator=None).model
+    model = psmkit.train(training, {"name": "psm", "anchor_path": True}, evaluator=None).model
     space = model.space
     start, goal = training[0].q_smooth[0], training[0].q_smooth[-1]
     plain = model.bind(start, np.zeros(start.size), float(space.transform.phase(goal)))
@@ -58,7 +58,7 @@ def test_a_start_and_goal_off_the_therapists_path_are_reached_along_the_therapis
 
 def test_a_saved_model_keeps_its_anchors_and_an_older_one_plans_as_it_did(lateral_raise, tmp_path):
     _, training = lateral_raise
-    trained = psmkit.train(training, evaluator=None)
+    trained = psmkit.train(training, {"name": "psm", "anchor_path": True}, evaluator=None)
     trained.save(tmp_path / "model")
     loaded = psmkit.load_model(tmp_path / "model")
     assert loaded.model.options["anchor_path"] is True
