@@ -147,15 +147,6 @@ def example_block(robot: str) -> str:
     ])
 
 
-def plan_peak_acceleration(plan, points: int = 4000) -> float:
-    """Largest |qdd_j| [rad/s^2] of the plan: ``q'' xdot^2 + q' u`` along the path."""
-    x = np.linspace(plan.x_start, plan.x_goal, points)
-    _, dq, d2q = plan.joint_path(x)
-    energy = np.maximum([plan.energy(float(v)) for v in x], 0.0)
-    effort = np.array([plan.effort(float(v)) for v in x])
-    return float(np.abs(d2q * energy[:, None] + dq * effort[:, None]).max())
-
-
 def _worst(reports) -> str:
     """The largest fraction over reports, with its kind and joint."""
     fraction, kind, joint = max(
@@ -174,7 +165,7 @@ def exercises_block(robots: tuple[str, ...] = EXERCISE_ROBOTS) -> str:
         trained, _ = trained_on(exercise)
         demos = [d for d in psmkit.load_dataset("synthetic", exercise=exercise) if d.name.startswith(f"{exercise}/therapist/correct_")]
         free = [psmkit.reproduce(trained, start=d.q[0], goal=d.q[-1]) for d in demos]
-        ratio = max(np.abs(f.qdd[:-1]).max() / plan_peak_acceleration(f.info["plan"]) for f in free)
+        ratio = max(np.abs(f.qdd[:-1]).max() / f.info["plan"].peak_acceleration() for f in free)
         for robot in robots:
             model = load_robot(robot, trained.model.joint_names)
             limited = [

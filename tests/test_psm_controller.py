@@ -26,15 +26,6 @@ def trained():
     return out
 
 
-def plan_peak_acceleration(plan, points: int = 4000) -> float:
-    """Largest |qdd_j| [rad/s^2] of the plan itself: qdd = q'' xdot^2 + q' u along the path."""
-    x = np.linspace(plan.x_start, plan.x_goal, points)
-    _, dq, d2q = plan.joint_path(x)
-    energy = np.maximum([plan.energy(float(v)) for v in x], 0.0)
-    effort = np.array([plan.effort(float(v)) for v in x])
-    return float(np.abs(d2q * energy[:, None] + dq * effort[:, None]).max())
-
-
 @pytest.mark.parametrize("exercise", EXERCISES)
 def test_rollout_peak_acceleration_is_the_plans(trained, exercise):
     """No spike at the hand-over: the rollout's peak |qdd| is within 5 % of the plan's
@@ -43,7 +34,7 @@ def test_rollout_peak_acceleration_is_the_plans(trained, exercise):
     assert correct
     for demo in correct:
         result = psmkit.reproduce(model, start=demo.q[0], goal=demo.q[-1])
-        plan_peak = plan_peak_acceleration(result.info["plan"])
+        plan_peak = result.info["plan"].peak_acceleration()
         applied = result.qdd[:-1]  # the last command is never applied
         ratio = np.abs(applied).max() / plan_peak
         assert 0.95 <= ratio <= 1.05, (demo.name, ratio)

@@ -100,6 +100,15 @@ class PSMPlan:
             phase[k, 1:], slope[k, 1:], bend[k, 1:] = self.lateral(float(xi))
         return phase @ self.V.T, slope @ self.V.T, bend @ self.V.T
 
+    def peak_acceleration(self, points: int = 4000) -> float:
+        """Largest joint acceleration ``|qdd_j|`` [rad/s^2] along the plan,
+        ``qdd = d2q/dx2 xdot^2 + dq/dx u``, on ``points`` phases from start to goal."""
+        x = np.linspace(self.x_start, self.x_goal, points)
+        _, dq, d2q = self.joint_path(x)
+        energy = np.maximum([self.energy(float(v)) for v in x], 0.0)
+        effort = np.array([self.effort(float(v)) for v in x])
+        return float(np.abs(d2q * energy[:, None] + dq * effort[:, None]).max())
+
     def timing(self, points: int = 2000) -> tuple[np.ndarray, np.ndarray]:
         """Planned time as a function of phase: ``(x, t)``, each shape (points,).
 
