@@ -33,7 +33,8 @@ reports, all measured in the same run on the same matrices:
 
 Times are in ms in the output (``--json PATH`` writes every figure of every
 case under the keys of :data:`KEYS`); ``--write-docs`` writes the plan-timing
-table into the ``plan`` block of ``docs/psm.md`` (see ``docs_blocks.py``).
+and controller tables into the ``plan`` and ``controller`` blocks of
+``docs/psm.md`` (see ``docs_blocks.py``).
 
 Each case runs in its own process. A case that takes more than 60 s is
 stopped and reported as skipped, with that reason; a case whose dense QP would
@@ -178,6 +179,7 @@ KEYS = {
     "plan_parameter_gap": "plan parameters, fast against reference, max abs",
     "cvxpy_build_ms": "WeightedQP build", "cvxpy_first_solve_ms": "WeightedQP first solve (compile)",
     "cvxpy_resolve_ms": "WeightedQP re-solve, new weights", "cvxpy_resolve_over_bare": "cvxpy_resolve_ms / the faster bare solve",
+    "controller_path": "PSMController's evaluation: plain floats, or vectorised (NumPy) from VECTOR_JOINTS joints",
     "controller_call_us": "PSMController call",
     "reference_controller_call_us": "ReferencePSMController call (the NumPy reference)", "rollout_3s_ms": "3 s rollout at 1 kHz", "case_ms": "the whole case",
 }
@@ -275,6 +277,7 @@ def run_case(n: int, s: int, repeats: int) -> dict:
 
     stiffness, damping = model.options["stiffness"], model.options["damping"]
     controller = PSMController(plan, stiffness, damping, goal)
+    out["controller_path"] = "vectorised" if controller.vectorised else "floats"
     _, qs, qds, _, _ = rollout(controller, start, rest, 1000.0, max_time=3.0, settle_tolerance=0.0)
     states = list(zip(qs[::3], qds[::3]))
 
@@ -323,7 +326,7 @@ def fmt_ms(value: float | None) -> str:
     return "-" if value is None else f"{value:.2f}"
 
 
-#: Columns of the plan-timing table: (header, key, format); no controller figures (docs/psm.md).
+#: Columns of the plan-timing table: (header, key, format); the controller has its own table.
 PLAN_COLUMNS = (
     ("n", "n", "{}"), ("s", "s", "{}"), ("P", "variables", "{}"), ("eq", "equalities", "{}"),
     ("ineq", "inequalities", "{}"), ("bases", "bases", "{}"), ("build ms", "build_ms", None),
@@ -353,18 +356,29 @@ def plan_table(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def controller_table(results: list[dict]) -> str:
+    """The controller-timing table (markdown): wall time per call and per 3 s rollout."""
+    lines = [
+        "| n | s | path | controller us/call | NumPy reference us/call | 3 s rollout at 1 kHz ms |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        if "skipped" not in r:
+            lines.append(
+                f"| {r['n']} | {r['s']} | {r['controller_path']} | {r['controller_call_us']:.1f} "
+                f"| {r['reference_controller_call_us']:.1f} | {r['rollout_3s_ms']:.1f} |"
+            )
+    return "\n".join(lines)
+
+
 def print_table(results: list[dict]) -> None:
     print(plan_table(results))
     print()
-    print("| n | s | controller us/call | rollout 3 s @ 1 kHz ms |")
-    print("|---|---|---|---|")
-    for r in results:
-        if "skipped" not in r:
-            print(f"| {r['n']} | {r['s']} | {r['controller_call_us']:.1f} | {fmt_ms(r['rollout_3s_ms'])} |")
+    print(controller_table(results))
 
 
-#: The docs page and block the plan-timing table is written into (benchmarks/docs_blocks.py).
-DOCS_PAGE, DOCS_BLOCK = "docs/psm.md", "plan"
+#: The docs page and its blocks the tables are written into (benchmarks/docs_blocks.py).
+DOCS_PAGE, DOCS_BLOCKS = "docs/psm.md", {"plan": plan_table, "controller": controller_table}
 
 
 def main() -> None:
@@ -402,8 +416,9 @@ def main() -> None:
         sys.path.insert(0, str(Path(__file__).resolve().parent))
         from docs_blocks import write_block
 
-        changed = write_block(DOCS_PAGE, "benchmarks/bench_psm.py", DOCS_BLOCK, plan_table(results))
-        print(f"{DOCS_PAGE}: {DOCS_BLOCK} {'updated' if changed else 'unchanged'}", file=sys.stderr)
+        for block, table in DOCS_BLOCKS.items():
+            changed = write_block(DOCS_PAGE, "benchmarks/bench_psm.py", block, table(results))
+            print(f"{DOCS_PAGE}: {block} {'updated' if changed else 'unchanged'}", file=sys.stderr)
 
 
 if __name__ == "__main__":

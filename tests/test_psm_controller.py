@@ -10,6 +10,7 @@ import pytest
 
 import psmkit
 from psmkit_plugins.psm import PSMController, ReferencePSMController, rollout
+from psmkit_plugins.psm import controller as controller_module
 from psmkit_plugins.psm.controller import PROFILE_PEAK_RATIO, stopping_profile
 from psmkit_plugins.synthetic import EXERCISES
 
@@ -82,9 +83,12 @@ def test_handover_distance_moves_the_handover_earlier(trained):
     assert controller.handover_phase == pytest.approx(expected, rel=1e-9)
 
 
+@pytest.mark.parametrize("path", ["floats", "vectorised"])
 @pytest.mark.parametrize("exercise", ["lateral_raise", "scaption"])
-def test_fast_controller_equals_the_numpy_reference(trained, exercise):
-    """Along a pushed rollout (phase law, a start before x_start, stopping profile, hold): 1e-12."""
+def test_fast_controller_equals_the_numpy_reference(trained, exercise, path, monkeypatch):
+    """Along a pushed rollout (phase law, a start before x_start, stopping profile, hold): 1e-12,
+    on both fast paths (plain floats, and the matrix-vector form used from VECTOR_JOINTS joints on)."""
+    monkeypatch.setattr(controller_module, "VECTOR_JOINTS", 1 if path == "vectorised" else 10**6)
     model, correct = trained[exercise]
     psm = model.model
     demo = correct[0]
@@ -94,6 +98,7 @@ def test_fast_controller_equals_the_numpy_reference(trained, exercise):
     behind = demo.q[0] - 0.02 * plan.V[:, 0]  # a phase before the plan's start: the clamped reference
     fast, reference = PSMController(plan, *gains, **options), ReferencePSMController(plan, *gains, **options)
     run = dict(max_time=plan.duration + 0.5, settle_tolerance=0.0, push=(0.3, np.full(4, 0.2)))  # on into the hold
+    assert fast.vectorised == (path == "vectorised") and not reference.vectorised
     t, q, qd, qdd, _ = rollout(fast, behind, np.zeros(4), 1000.0, **run)
     assert fast.profile is not None and fast._calls_since_handover > 1000 * fast.profile.duration + 100
     fast, reference = PSMController(plan, *gains, **options), ReferencePSMController(plan, *gains, **options)

@@ -29,6 +29,11 @@ from psmkit_plugins.psm.plan import PSMPlan
 
 __all__ = ["PSMController", "ReferencePSMController", "StoppingProfile", "rollout", "stopping_profile"]
 
+#: From this many joints on, the cubic law is one matrix-vector product per call (NumPy, on
+#: arrays) rather than a sum per joint in plain floats: the per-joint Python cost grows with n,
+#: NumPy's per-call overhead does not (see ``benchmarks/bench_psm.py``, controller table).
+VECTOR_JOINTS = 8
+
 #: The stopping profile's deceleration may exceed the plan's final one by this fraction: from a
 #: state on the plan's constant-deceleration approach, stopping with the acceleration ending at
 #: zero needs somewhat more than that deceleration (the plan's rows keep a 2 % margin).
@@ -278,6 +283,19 @@ class PSMController:
                 polynomials,
             ))
         self._cubic = order == 4
+        #: True when calls go through :meth:`step_array` (see ``VECTOR_JOINTS``).
+        self.vectorised = self._cubic and self._n >= VECTOR_JOINTS
+        if self.vectorised:
+            # per segment [M | -P I | -D I] against [P, P tau, P tau^2, P tau^3, alpha, alpha tau,
+            # alpha tau^2, E, E tau, P x, q, qd]: the cubic sum of _track as one product
+            n, P, D = self._n, self.stiffness, self.damping
+            feedback = np.hstack([-P * np.eye(n), -D * np.eye(n)])
+            self._matrices = [
+                np.hstack([np.array(polynomials), feedback])
+                for *_, polynomials in self._segments
+            ]
+            self._buffer = np.zeros(10 + 2 * n)
+            self._axis_array = V[:, 0].copy()
         self._energy_start, self._U_start = float(plan.energy_start), float(plan._U_start)
         self._x_start, self._x_goal = float(plan.x_start), float(plan.x_goal)
 
@@ -325,6 +343,45 @@ class PSMController:
             dp += axis
             out.append(d2p * energy + dp * accel + P * (axis * (x_ref + offset) + p - qi) + D * (dp * speed - qdi))
         return out
+
+    def _track_array(self, q: np.ndarray, qd: np.ndarray, x_ref: float, speed: float | None, accel: float, offset: float) -> np.ndarray:
+        """:meth:`_track` of the cubic law on arrays: the scalars, then one matrix-vector product."""
+        j = bisect.bisect_right(self._cuts, x_ref)
+        c, w, U, u0, u1, _ = self._segments[j]
+        tau = (x_ref - c) / w
+        if speed is None:
+            integral = U + w * (u0 * tau + 0.5 * (u1 - u0) * tau * tau)
+            energy = self._energy_start + 2.0 * (integral - self._U_start)
+            energy = energy if energy > 0.0 else 0.0
+            speed = math.sqrt(energy)
+            accel = (1 - tau) * u0 + tau * u1
+        else:
+            energy = speed * speed
+        P = self.stiffness
+        alpha = accel + self.damping * speed
+        t2 = tau * tau
+        buffer, n = self._buffer, self._n
+        buffer[:10] = (P, P * tau, P * t2, P * t2 * tau, alpha, alpha * tau, alpha * t2, energy, energy * tau, P * (x_ref + offset))
+        buffer[10 : 10 + n] = q
+        buffer[10 + n :] = qd
+        return self._matrices[j] @ buffer
+
+    def step_array(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """:meth:`step` on arrays of shape (n,) [rad, rad/s], returning (n,) [rad/s^2]: the path of
+        :func:`rollout` and :meth:`__call__` for a ``vectorised`` controller."""
+        if not self.terminal:
+            x = float(q @ self._axis_array)
+            if x < self.handover_phase:
+                at = x if x > self._x_start else self._x_start
+                return self._track_array(q, qd, at, None, 0.0, x - at)
+            self.terminal = True
+            self._start_profile(x)
+        s = self._calls_since_handover / self.control_rate
+        self._calls_since_handover += 1
+        if self.profile is not None and s < self.profile.duration:
+            x_ref, speed, accel = self.profile(s)
+            return self._track_array(q, qd, x_ref, speed, accel, 0.0)
+        return self._hold(q, qd)
 
     def _phase_command(self, q: Sequence[float], qd: Sequence[float], x: float) -> list[float]:
         at = x if x > self._x_start else self._x_start
@@ -384,6 +441,8 @@ class PSMController:
 
     def __call__(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """The command [rad/s^2], shape (n,), for ``q`` [rad] and ``qd`` [rad/s], shape (n,) each."""
+        if self.vectorised:
+            return self.step_array(np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
         return np.array(self.step(np.asarray(q, dtype=float).tolist(), np.asarray(qd, dtype=float).tolist()))
 
 
@@ -392,6 +451,10 @@ class ReferencePSMController(PSMController):
 
     Slower (about 3x); the tests check that the fast closed forms equal it.
     """
+
+    def _tables(self) -> None:
+        super()._tables()
+        self.vectorised = False  # its own NumPy law, through __call__
 
     def step(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
         return self(np.asarray(q, dtype=float), np.asarray(qd, dtype=float)).tolist()
@@ -447,6 +510,8 @@ def rollout(
     steps = int(np.ceil(max_time * control_rate))
     push_step = None if push is None else int(round(push[0] * control_rate))
     impulse = None if push is None else np.asarray(push[1], dtype=float).tolist()
+    if getattr(controller, "vectorised", False):
+        return _rollout_vectorised(controller, q0, qd0, dt, steps, settle_tolerance, rest_speed, push_step, impulse)
     step = getattr(controller, "step", None)
     if step is None:
         return _rollout_arrays(controller, q0, qd0, dt, steps, settle_tolerance, rest_speed, push_step, impulse)
@@ -506,3 +571,25 @@ def _rollout_arrays(controller, q0, qd0, dt, steps, settle_tolerance, rest_speed
         q = q + qd * dt + 0.5 * qdd * dt * dt
         qd = qd + qdd * dt
     return np.arange(len(qs)) * dt, np.array(qs), np.array(qds), np.array(qdds), settled
+
+
+def _rollout_vectorised(controller, q0, qd0, dt, steps, settle_tolerance, rest_speed, push_step, impulse):
+    """The float rollout's loop for a ``vectorised`` controller: arrays updated in place, rows stored as they come."""
+    n = len(q0)
+    qs, qds, qdds = (np.empty((steps + 1, n)) for _ in range(3))
+    q, qd = np.array(q0, dtype=float), np.array(qd0, dtype=float)
+    goal = np.asarray(controller.goal, dtype=float)
+    step, half_dt2 = controller.step_array, 0.5 * dt * dt
+    settled, k = False, -1
+    for k in range(steps + 1):
+        if k == push_step:
+            qd += impulse
+        qdd = step(q, qd)
+        qs[k], qds[k], qdds[k] = q, qd, qdd
+        if controller.terminal and np.abs(goal - q).max() < settle_tolerance and np.abs(qd).max() < rest_speed:
+            settled = True
+            break
+        q += qd * dt + qdd * half_dt2
+        qd += qdd * dt
+    count = k + 1
+    return np.arange(count) * dt, qs[:count], qds[:count], qdds[:count], settled
