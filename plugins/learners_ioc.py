@@ -55,6 +55,7 @@ from psmkit.interfaces import (
 )
 from psmkit.objectives import shrunk_spread
 from psmkit.solver_output import quiet_highs
+from psmkit.threads import one_blas_thread
 
 __all__ = ["ReferenceLearner", "CuttingPlaneLearner", "TrajectoryMatchingLearner", "register"]
 
@@ -80,25 +81,6 @@ def progress(description: str, total: int | None) -> Iterator[Any]:
             bar.update(task, advance=1, status=status)
 
         yield advance
-
-
-_BLAS: list[Any] = []
-
-
-@contextmanager
-def _one_blas_thread() -> Iterator[None]:
-    """BLAS on one thread while a learner runs.
-
-    Its matrices are small (a few hundred entries): threads only contend, and on a
-    loaded 2-core machine they made L-BFGS-B and the inner solves 3-6x slower. The
-    controller is made once (about 1 ms); entering the limit costs about 15 us.
-    """
-    if not _BLAS:
-        from threadpoolctl import ThreadpoolController
-
-        _BLAS.append(ThreadpoolController())
-    with _BLAS[0].limit(limits=1, user_api="blas"):
-        yield
 
 
 def _inner(problem: WeightLearningProblem, weights: np.ndarray) -> np.ndarray:
@@ -151,7 +133,7 @@ class ReferenceLearner(WeightLearner):
         self.tolerance = float(tolerance)
 
     def learn(self, problem: WeightLearningProblem) -> LearnedWeights:
-        with _one_blas_thread():
+        with one_blas_thread():
             return self._learn(problem)
 
     def _learn(self, problem: WeightLearningProblem) -> LearnedWeights:
@@ -236,7 +218,7 @@ class CuttingPlaneLearner(WeightLearner):
 
     def learn(self, problem: WeightLearningProblem) -> LearnedWeights:
         quiet_highs()  # its banner would land in the middle of the progress bar
-        with _one_blas_thread():
+        with one_blas_thread():
             return self._learn(problem)
 
     def _learn(self, problem: WeightLearningProblem) -> LearnedWeights:
@@ -407,7 +389,7 @@ class TrajectoryMatchingLearner(WeightLearner):
 
     def learn(self, problem: WeightLearningProblem) -> LearnedWeights:
         check_learner_support(self, problem)
-        with _one_blas_thread():
+        with one_blas_thread():
             return self._learn(problem)
 
     def _learn(self, problem: WeightLearningProblem) -> LearnedWeights:

@@ -347,6 +347,8 @@ class BasisObjective(_Named, ABC):
     def values(self, basis: Basis, space: CharacteristicSpace, demo: Demonstration, x: np.ndarray) -> np.ndarray:
         """The demonstration's characteristic at phases ``x``, shape (len(x),) (distributed families).
 
+        It depends on the basis' ``characteristic`` and ``dim`` only, not on its segment: the
+        expert side evaluates a family's bases of one characteristic and dimension together.
         Default: the model's own characteristic, ``space.expert_values``.
         """
         return space.expert_values(demo, basis.characteristic, basis.dim, np.atleast_1d(x))

@@ -38,8 +38,7 @@ P : parameters; K : bases; m : stacked rows of all ``L_k``.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,6 +50,7 @@ from scipy.sparse.csgraph import connected_components
 from psmkit.convex import REGULARISATION, QPSolution
 from psmkit.errors import ConfigError, InfeasibleError, SolverError
 from psmkit.interfaces import LinearConstraints
+from psmkit.threads import one_blas_thread
 
 __all__ = ["FastQP", "QPBlock", "one_blas_thread"]
 
@@ -151,26 +151,6 @@ class _NullSpaceGroup:
         B, R, _ = self._shape
         both = (padded[self.bases][:, None, :] @ self._stacked)[:, 0, :]
         return both[:, : R * R].reshape(B, R, R) + self.regularisation, both[:, R * R :]
-
-
-_CONTROLLER: list = []
-
-
-@contextmanager
-def one_blas_thread() -> Iterator[None]:
-    """BLAS on one thread inside the block.
-
-    The matrices here are small (tens to hundreds of rows): a threaded BLAS only
-    contends, and on a loaded 2-core machine it made building one demonstration's
-    FastQP 15x slower (24 ms against 1.5 ms). The controller is made once (about
-    1 ms); entering the limit then costs about 15 us.
-    """
-    if not _CONTROLLER:
-        from threadpoolctl import ThreadpoolController
-
-        _CONTROLLER.append(ThreadpoolController())
-    with _CONTROLLER[0].limit(limits=1, user_api="blas"):
-        yield
 
 
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:

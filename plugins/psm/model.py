@@ -201,9 +201,14 @@ class PhaseSpaceModel(TrajectoryModel):
             float(np.mean([space.transform.phase(d.q_smooth[-1]) for d in demos])),
         )
         tables = {}
+        # a family's bases of one characteristic and dimension share their values (one per segment)
+        means: dict[tuple[int, str, int | None], np.ndarray] = {}
         for family, basis in pairs:
             if family.desires_expert_mean and family.distributed:
-                tables[basis.name] = np.mean([family.values(basis, space, d, grid) for d in demos], axis=0)
+                key = (id(family), basis.characteristic, basis.dim)
+                if key not in means:
+                    means[key] = np.mean([family.values(basis, space, d, grid) for d in demos], axis=0)
+                tables[basis.name] = means[key]
             else:
                 tables[basis.name] = family.desired_values(basis, grid)
         timing = [

@@ -27,7 +27,7 @@ from psmkit.convex import WeightedQP
 from psmkit.demonstration import Demonstration
 from psmkit.errors import ConfigError, UnsupportedError
 from psmkit.interfaces import Basis, BasisObjective, WeightLearningProblem
-from psmkit.objectives import basis_integral, segment_quadrature
+from psmkit.objectives import basis_integrals, segment_quadrature
 from psmkit_plugins.psm.fastqp import FastQP
 
 if TYPE_CHECKING:
@@ -88,6 +88,7 @@ class PSMWeightProblem(WeightLearningProblem):
         self.groups = tuple(b.group for _, b in pairs)
         self.model_side = np.array([b.model_side for _, b in pairs], dtype=bool)
         self._expert_values: np.ndarray | None = None
+        self._leave_one_out: np.ndarray | None = None
         self._qps: dict[int, tuple[FastQP | WeightedQP, np.ndarray]] = {}
         self.solves = 0
 
@@ -113,7 +114,7 @@ class PSMWeightProblem(WeightLearningProblem):
         if self.contexts == "reproduction" and self.leave_one_out == bool(leave_one_out):
             return self
         other = PSMWeightProblem(self.model, self.pairs, self.demos, self.fast, "reproduction", leave_one_out)
-        other._expert_values = self._expert_values
+        other._expert_values, other._leave_one_out = self._expert_values, self._leave_one_out
         return other
 
     def inner_model(self, demo_index: int) -> PhaseSpaceModel:
@@ -130,33 +131,44 @@ class PSMWeightProblem(WeightLearningProblem):
         return len(self.demos)
 
     def leave_one_out_values(self) -> np.ndarray:
-        """``J_b(d)`` with the desired value the mean of the *other* demonstrations, shape (N, K).
+        """``J_b(d)`` with the desired value the mean of the *other* demonstrations, shape (N, K),
+        computed on first use.
 
         Only "expert" desired values change; constant ones are as in :attr:`expert_values`.
+        A distributed family's bases of one characteristic and dimension share their values
+        (:meth:`~psmkit.BasisObjective.values`), so each demonstration evaluates them once, on
+        the nodes of all their segments together.
         """
+        if self._leave_one_out is not None:
+            return self._leave_one_out
         space = self.model.space
         values = np.zeros((len(self.demos), len(self.pairs)))
+        shared: dict[tuple[int, str, int | None], list[int]] = {}
+        for k, (family, basis) in enumerate(self.pairs):
+            if family.desires_expert_mean and len(self.demos) > 1 and family.distributed:
+                shared.setdefault((id(family), basis.characteristic, basis.dim), []).append(k)
         for d, demo in enumerate(self.demos):
             others = [o for i, o in enumerate(self.demos) if i != d]
             for k, (family, basis) in enumerate(self.pairs):
-                expert = family.desires_expert_mean and others
-                if not expert:
+                if not (family.desires_expert_mean and others):
                     values[d, k] = self.expert_values[d, k]
                 elif not family.distributed:
                     target = np.mean([family.value(basis, space, o) for o in others])
                     values[d, k] = (family.value(basis, space, demo) - target) ** 2
-                else:
-                    low, high = space.segment_domain(basis.segment, demo=demo)
-                    # its own breaks, and where the others' mean jumps (their ranges end; their
-                    # other kinks are 1/N each, resolved by the pieces between its own breaks)
-                    breaks = np.concatenate([family.breakpoints(basis, space, demo), *(space.own_range(o) for o in others)])
-                    values[d, k] = basis_integral(
-                        lambda x, family=family, basis=basis, demo=demo, others=others: (
-                            family.values(basis, space, demo, x)
-                            - np.mean([family.values(basis, space, o, x) for o in others], axis=0)
-                        ),
-                        low, high, breaks,
-                    )
+            for members in shared.values():
+                family, basis = self.pairs[members[0]]
+                # its own breaks, and where the others' mean jumps (their ranges end; their
+                # other kinks are 1/N each, resolved by the pieces between its own breaks)
+                breaks = np.concatenate([family.breakpoints(basis, space, demo), *(space.own_range(o) for o in others)])
+                values[d, members] = basis_integrals(
+                    lambda x, family=family, basis=basis, demo=demo, others=others: (
+                        family.values(basis, space, demo, x)
+                        - np.mean([family.values(basis, space, o, x) for o in others], axis=0)
+                    ),
+                    [[space.segment_domain(self.pairs[k][1].segment, demo=demo)] for k in members],
+                    breaks,
+                )
+        self._leave_one_out = values
         return values
 
     def normalising_weights(self) -> np.ndarray:
