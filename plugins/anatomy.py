@@ -64,7 +64,7 @@ from psmkit.anatomy import (
     MAIN_MOTIONS,
     START_SAMPLES,
     AnatomicalSpace,
-    humerothoracic,
+    demonstration_angles,
     infer_main_motion,
     main_angle,
     plane_weight,
@@ -93,19 +93,9 @@ __all__ = [
 log = logging.getLogger("psmkit.objectives")
 
 _DEG = math.pi / 180.0
-_ANGLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 #: The lean signals with a direction, and the tilt magnitude used without them.
 LEAN_SIGNALS = ("trunk_lean_sagittal", "trunk_lean_frontal")
 TILT_SIGNAL = "trunk_tilt"
-
-
-def _angles(demo: psmkit.Demonstration) -> dict[str, np.ndarray]:
-    """The humerothoracic angles of a demonstration (cached per demonstration)."""
-    angles = _ANGLES.get(demo)
-    if angles is None:
-        angles = humerothoracic(demo.q_smooth)
-        _ANGLES[demo] = angles
-    return angles
 
 
 def _change(series: np.ndarray) -> np.ndarray:
@@ -249,7 +239,7 @@ class AnatomicalRange(_ScalarFamily):
         return {**super().options, "one_sided": self.one_sided}
 
     def value(self, basis, space, demo):
-        return float(np.max(main_angle(demo.q_smooth, self._main_motion(space))))
+        return float(np.max(main_angle(demo, self._main_motion(space))))
 
     def deviation(self, basis, space, demo, x, values, desired):
         fraction = values / desired - 1.0 if desired > 0 else 0.0
@@ -349,8 +339,8 @@ class PlaneOfElevation(AnatomicalFamily):
 
     def series(self, demo, characteristic):
         if characteristic == "elevation":
-            return _angles(demo)["elevation"]
-        return _angles(demo)["plane"]
+            return demonstration_angles(demo)["elevation"]
+        return demonstration_angles(demo)["plane"]
 
     def deviation(self, basis, space, demo, x, values, desired):
         elevation = self.values(psmkit.Basis("", "", "elevation", 0), space, demo, x)
@@ -370,7 +360,7 @@ class ElbowChange(AnatomicalFamily):
     tolerance = 10.0 * _DEG
 
     def series(self, demo, characteristic):
-        return _change(_angles(demo)["elbow"])
+        return _change(demonstration_angles(demo)["elbow"])
 
     def feedback_text(self, basis, own, desired, demo=None):
         amount = own - desired
@@ -388,7 +378,7 @@ class ElevationHold(AnatomicalFamily):
         return motion == "rotation"
 
     def series(self, demo, characteristic):
-        return _angles(demo)["elevation"]
+        return demonstration_angles(demo)["elevation"]
 
     def feedback_text(self, basis, own, desired, demo=None):
         amount = own - desired
@@ -406,7 +396,7 @@ class AxialChange(AnatomicalFamily):
         return motion == "elevation"
 
     def series(self, demo, characteristic):
-        return _change(_angles(demo)["axial"])
+        return _change(demonstration_angles(demo)["axial"])
 
     def feedback_text(self, basis, own, desired, demo=None):
         amount = own - desired
@@ -447,7 +437,7 @@ class StartAngles(_ScalarFamily):
         return [psmkit.Basis(f"{self.name}[{angle}]", self.group, angle, 0, k, model_side=False) for k, angle in enumerate(self.ANGLES)]
 
     def value(self, basis, space, demo):
-        return float(np.mean(_angles(demo)[self.ANGLES[basis.dim]][:START_SAMPLES]))
+        return float(np.mean(demonstration_angles(demo)[self.ANGLES[basis.dim]][:START_SAMPLES]))
 
     def feedback_text(self, basis, own, desired, demo=None):
         amount = own - desired
@@ -464,7 +454,7 @@ class ElbowFlexion(AnatomicalFamily):
     tolerance = 20.0 * _DEG
 
     def series(self, demo, characteristic):
-        return _angles(demo)["elbow"]
+        return demonstration_angles(demo)["elbow"]
 
     def feedback_text(self, basis, own, desired, demo=None):
         amount = own - desired
@@ -524,7 +514,7 @@ class Smoothness(_ScalarFamily):
     unit = "sparc"
 
     def value(self, basis, space, demo):
-        angle = main_angle(demo.q_smooth, self._main_motion(space))
+        angle = main_angle(demo, self._main_motion(space))
         if demo.t.size < 4:
             return 0.0
         rate = 1.0 / float(np.median(np.diff(demo.t)))
@@ -552,7 +542,7 @@ class PlaneDrift(AnatomicalFamily):
         return motion == "elevation"
 
     def series(self, demo, characteristic):
-        angles = _angles(demo)
+        angles = demonstration_angles(demo)
         if characteristic == "elevation":
             return angles["elevation"]
         high = np.flatnonzero(angles["elevation"] >= self.ANCHOR_ELEVATION)

@@ -53,6 +53,7 @@ __all__ = [
     "MAIN_MOTIONS",
     "START_SAMPLES",
     "humerothoracic",
+    "demonstration_angles",
     "plane_weight",
     "infer_main_motion",
     "main_angle",
@@ -103,6 +104,19 @@ def humerothoracic(q: np.ndarray) -> dict[str, np.ndarray]:
     return {"elevation": elevation, "plane": plane, "axial": axial, "elbow": elbow}
 
 
+_ANGLES: weakref.WeakKeyDictionary[Demonstration, dict[str, np.ndarray]] = weakref.WeakKeyDictionary()
+
+
+def demonstration_angles(demo: Demonstration) -> dict[str, np.ndarray]:
+    """:func:`humerothoracic` of ``demo.q_smooth``, computed once per demonstration (grading
+    reads them for the progress, the range and several families). Treat the arrays as read-only."""
+    angles = _ANGLES.get(demo)
+    if angles is None:
+        angles = humerothoracic(demo.q_smooth)
+        _ANGLES[demo] = angles
+    return angles
+
+
 def plane_weight(elevation: np.ndarray, full_at: float = np.pi / 4) -> np.ndarray:
     """How much the plane of elevation means at an elevation: ``min(1, sin(theta) / sin(full_at))``.
 
@@ -116,15 +130,16 @@ def _start(series: np.ndarray) -> np.ndarray:
     return np.mean(series[:START_SAMPLES], axis=0)
 
 
-def main_angle(q: np.ndarray, motion: str) -> np.ndarray:
+def main_angle(q: np.ndarray | Demonstration, motion: str) -> np.ndarray:
     """The main angle's change from the start [rad], shape (T,), positive along the movement.
 
-    ``motion`` is ``"elevation"`` (raises in any plane) or ``"rotation"``
-    (humeral rotation, signed by the larger excursion from the start).
+    ``q``: arm joint angles (T, 4) [rad], or a demonstration (its smoothed angles, with
+    :func:`demonstration_angles`). ``motion`` is ``"elevation"`` (raises in any plane) or
+    ``"rotation"`` (humeral rotation, signed by the larger excursion from the start).
     """
     if motion not in MAIN_MOTIONS:
         raise ConfigError(f"main motion must be one of {list(MAIN_MOTIONS)}, got {motion!r}")
-    angles = humerothoracic(q)
+    angles = demonstration_angles(q) if isinstance(q, Demonstration) else humerothoracic(q)
     angle = angles["elevation"] if motion == "elevation" else angles["axial"]
     change = angle - _start(angle)
     if motion == "rotation" and change[int(np.argmax(np.abs(change)))] < 0:
@@ -143,7 +158,7 @@ def infer_main_motion(demos: Sequence[Demonstration]) -> str:
         return motion
     ranges = {"elevation": [], "rotation": []}
     for demo in demos:
-        angles = humerothoracic(demo.q_smooth)
+        angles = demonstration_angles(demo)
         ranges["elevation"].append(float(np.ptp(angles["elevation"])))
         ranges["rotation"].append(float(np.ptp(angles["axial"])))
     return "rotation" if np.mean(ranges["rotation"]) > np.mean(ranges["elevation"]) else "elevation"
@@ -197,7 +212,7 @@ class AnatomicalSpace(CharacteristicSpace):
             raise ConfigError("the anatomical progress needs at least one training demonstration")
         motion = infer_main_motion(demos) if motion == "auto" else motion
         people = list(people) if people is not None else [0] * len(demos)
-        ranges = [float(np.max(main_angle(d.q_smooth, motion))) for d in demos]
+        ranges = [float(np.max(main_angle(d, motion))) for d in demos]
         per_person = [np.mean([r for r, p in zip(ranges, people) if p == person]) for person in dict.fromkeys(people)]
         return cls(motion, float(np.mean(per_person)), n_segments)
 
@@ -207,7 +222,7 @@ class AnatomicalSpace(CharacteristicSpace):
         cached = self._profiles.get(demo)
         if cached is not None:
             return cached
-        change = main_angle(demo.q_smooth, self.motion)
+        change = main_angle(demo, self.motion)
         x = np.maximum(monotone_fit(change), 0.0) / self.reference_range
         xdot = np.gradient(x, demo.t) if demo.t.size > 1 else np.zeros(1)
         profile = PhaseProfile(
