@@ -120,3 +120,24 @@ def test_infeasible_and_bad_weights_raise():
         FastQP(terms, [rows], 2, context="test").solve(np.ones(1))
     with pytest.raises(ConfigError, match="nonnegative"):
         FastQP(terms, [], 2).solve(np.array([-1.0]))
+
+
+def test_a_block_proxqp_gives_up_on_goes_to_clarabel_and_stays_exact(problems, monkeypatch):
+    """Past ProxQP's iteration limits a block is solved by Clarabel, then polished, and its later
+    solves go straight there (the badly scaled timing block of a very slow plan took ProxQP
+    2.2 million iterations, 50 s; Clarabel 2 ms)."""
+    from psmkit_plugins.psm import fastqp
+
+    monkeypatch.setattr(fastqp, "PROXQP_MAX_ITER", 1)  # every ProxQP solve stops at its limit
+    problem = problems["lateral_raise"]
+    fast, index = problem.qp(0)
+    forced = FastQP([(fast.M[fast.row_basis == k], fast.r[fast.row_basis == k]) for k in range(fast.n_bases)],
+                    fast.constraint_sets, fast.n_params, active_set_steps=0)
+    reference = _cvxpy_twin(fast)
+    weights = problem.normalising_weights()[index]
+    for scale in (1.0, 1.5):
+        expected = reference.solve(weights * scale)
+        got = forced.solve(weights * scale)
+        assert abs(got.objective - expected.objective) <= 1e-6 * abs(expected.objective)
+        assert np.abs(got.p - expected.p).max() <= 1e-5
+    assert forced.proxqp_solves == 1 and forced.clarabel_solves == 2

@@ -22,7 +22,9 @@ takes the same terms and constraint blocks and keeps
   condition holds, else a few primal-dual active-set steps, else
   ``proxsuite.proxqp.dense`` warm-started from its previous result
   (proxsuite 0.8.0 crashes if that warm start is enabled before the first
-  solve, so the first solve is cold).
+  solve, so the first solve is cold), and where ProxQP does not finish
+  within :data:`PROXQP_MAX_ITER` iterations, Clarabel's interior point;
+  either result is then polished by active-set steps from its active set.
 
 It minimises the same objective as :class:`~psmkit.convex.WeightedQP`,
 ``sum_k w_k ||L_k p - r_k||^2 + rho ||p||^2`` with the same ``rho``, and
@@ -60,6 +62,14 @@ DENSE_LIMIT = 500
 _INFINITE = 1e20
 #: Multipliers above this (relative to the largest) mark an active inequality.
 _ACTIVE = 1e-9
+#: ProxQP's outer and inner iteration limits on a block. Forced onto ProxQP, the built-in
+#: exercises' timing blocks take at most 10 outer and 14 inner iterations; the badly scaled
+#: block of a very slow plan (the published zero desired values on a recording: 141 s of
+#: motion) took 5,000 outer and 2.2 million inner iterations, 50 s, where Clarabel's
+#: interior point took 14 iterations, 2 ms. Past these limits the block goes to Clarabel,
+#: and stays there for its later solves.
+PROXQP_MAX_ITER = 100
+PROXQP_MAX_ITER_IN = 100
 
 
 @dataclass
@@ -304,10 +314,13 @@ class FastQP:
             self.blocks = self._split(A, lower, upper, labels, decouple)
             self._groups, self._inequality_blocks, self._infeasible = self._null_space_groups()
         self._solvers: list[object | None] = [None] * len(self.blocks)
+        # per block: its feasibility checked; ProxQP gave up on it, Clarabel solves it
+        self._checked, self._interior = [False] * len(self.blocks), [False] * len(self.blocks)
         self._last: tuple[np.ndarray, list] | None = None
         self.solves = 0
         self.last_solve_time = 0.0
         self.proxqp_solves = 0
+        self.clarabel_solves = 0
         self.active_set_hits = 0
 
     def _stack_terms(self, terms: Sequence[tuple[np.ndarray, np.ndarray]]) -> None:
@@ -699,9 +712,13 @@ class FastQP:
                 block.active, block.side = found[1], found[2]
                 self.active_set_hits += 1
                 return found[0]
-        if self._solvers[index] is None:
+        if not self._checked[index]:
             self._check_feasible(block)
-        x, z = self._solve_proxqp(index, block, H, g)
+            self._checked[index] = True
+        if self._interior[index]:
+            x, z = self._solve_clarabel(block, H, g)
+        else:
+            x, z = self._solve_proxqp(index, block, H, g)
         scale = max(float(np.abs(z).max(initial=0.0)), 1e-300)
         active = np.flatnonzero(np.abs(z) > _ACTIVE * scale)
         side = np.sign(z[active])
@@ -750,7 +767,8 @@ class FastQP:
             solver = proxqp.dense.QP(n, n_eq, n_in)
             solver.settings.eps_abs = self.eps_abs
             solver.settings.eps_rel = 0.0
-            solver.settings.max_iter = 100000
+            solver.settings.max_iter = PROXQP_MAX_ITER
+            solver.settings.max_iter_in = PROXQP_MAX_ITER_IN
             # proxsuite's infeasibility thresholds default to 1e-4, the size of the PSM's
             # xdot^2 >= eps rows: feasible problems would be reported infeasible.
             solver.settings.eps_primal_inf = 1e-10
@@ -772,9 +790,42 @@ class FastQP:
         status = solver.results.info.status
         if status == proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE:
             raise InfeasibleError(f"the constraints cannot all hold ({self._where()}); ProxQP: primal infeasible")
+        if status == proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED:
+            self._solvers[index], self._interior[index] = None, True
+            return self._solve_clarabel(block, H, g)
         if status != proxqp.QPSolverOutput.PROXQP_SOLVED:
             raise SolverError(f"ProxQP did not solve the QP ({self._where()}): status {status}")
         return np.asarray(solver.results.x, dtype=float).copy(), np.asarray(solver.results.z, dtype=float).copy()
+
+    def _solve_clarabel(self, block: QPBlock, H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The block by Clarabel's interior point: x and ProxQP-style multipliers z (one per row
+        of C, positive where the upper bound holds, negative where the lower one does)."""
+        import clarabel
+
+        finite_upper, finite_lower = np.flatnonzero(block.upper < _INFINITE), np.flatnonzero(block.lower > -_INFINITE)
+        n_eq = block.A_eq.shape[0]
+        # A x + s = b with s in {0}^n_eq x R+^m: equalities, C x <= upper, -C x <= -lower
+        A = np.vstack([block.A_eq, block.C[finite_upper], -block.C[finite_lower]])
+        b = np.concatenate([block.b_eq, block.upper[finite_upper], -block.lower[finite_lower]])
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-10
+        cones = [clarabel.ZeroConeT(n_eq)] if n_eq else []
+        cones.append(clarabel.NonnegativeConeT(finite_upper.size + finite_lower.size))
+        solution = clarabel.DefaultSolver(
+            sp.csc_matrix(np.triu(H)), np.asarray(g, dtype=float), sp.csc_matrix(A), b, cones, settings
+        ).solve()
+        self.clarabel_solves += 1
+        status = str(solution.status)
+        if "Infeasible" in status:
+            raise InfeasibleError(f"the constraints cannot all hold ({self._where()}); Clarabel: {status}")
+        if status not in ("Solved", "AlmostSolved"):
+            raise SolverError(f"neither ProxQP ({PROXQP_MAX_ITER} iterations) nor Clarabel solved the QP ({self._where()}): {status}")
+        multipliers = np.asarray(solution.z, dtype=float)[n_eq:]
+        z = np.zeros(block.C.shape[0])
+        z[finite_upper] += multipliers[: finite_upper.size]
+        z[finite_lower] -= multipliers[finite_upper.size :]
+        return np.asarray(solution.x, dtype=float).copy(), z
 
     # -- sensitivity --------------------------------------------------------------
     def weight_gradient(self, weights: np.ndarray, p: np.ndarray, loss_gradient: np.ndarray) -> np.ndarray:
