@@ -22,8 +22,10 @@ correct repetitions from the recording's first smoothed pose to its last
 
 Methods: ``psm:<learner>`` for the five learners with Table I's expert desired
 values (the default learner marked), ``psm:<learner>:paper`` with the published zero / neutral-pose desired
-values, ``psm:consistency (phase timing)`` the timing targets of psmkit 0.1
-(mean ``xdot^2(x)`` at equal phase, no end blend); psmkit's ``dmp`` and
+values, ``psm:<default> (unanchored path)`` the default without ``anchor_path``
+(every plan along the training mean path), ``psm:consistency (phase timing)``
+psmkit 0.1's timing targets and path (mean ``xdot^2(x)`` at equal phase, no end
+blend, no anchors); psmkit's ``dmp`` and
 ``gmm``; two references outside psmkit's models: ``mp_dmp``
 (movement_primitives' ``DMP`` with its defaults, imitated on each training
 repetition, weights averaged, run over the mean training duration) and
@@ -165,7 +167,10 @@ def methods() -> dict[str, Callable]:
         out[f"psm:{learner}" + (" (default)" if learner == default else "")] = psm_method(learner, "table1")
     for learner in LEARNERS:
         out[f"psm:{learner}:paper"] = psm_method(learner, "paper")
-    out["psm:consistency (phase timing)"] = psm_method("consistency", "table1", timing_targets="phase", timing_blend=0.0)
+    out["psm:consistency (phase timing)"] = psm_method(
+        "consistency", "table1", timing_targets="phase", timing_blend=0.0, anchor_path=False
+    )
+    out[f"psm:{default} (unanchored path)"] = psm_method(default, "table1", anchor_path=False)
     out["dmp"] = library_method("dmp")
     out["gmm"] = library_method("gmm")
     out["mp_dmp"] = mp_dmp_fit
@@ -347,7 +352,7 @@ def main(argv: list[str] | None = None) -> int:
         columns = [m for m in args.movements if any(r["group"].startswith(m) for r in records)]
         column_of = lambda r: r["group"].split("/")[0]  # noqa: E731
     movements = movement_table(records, names, columns, column_of)
-    people = person_table(records, [n for n in (default_row(), "psm:consistency (phase timing)", "dmp", *REFERENCES) if n in names])
+    people = person_table(records, [n for n in (default_row(), f"psm:{DEFAULTS['learner']['name']} (unanchored path)", "dmp", *REFERENCES) if n in names])
     print("\nMean RMSE [rad] (ratio to mp_dmp / to mean), median (max) duration ratio, failures\n")
     print("\n".join(movements))
     print("\nPer person: mean RMSE [rad], median duration ratio\n")

@@ -21,9 +21,9 @@ verify_points: 200       # points per segment where the constraint rows are veri
 map_timing_targets: true
 # Anchor the expert path targets (position, direction) on each reproduction's own
 # start and goal: the therapist's shape carried from a new person's start to their
-# goal, which lie off the therapist's path (docs/psm.md). Off by default until its
-# cost is measured: some anchored plans send ProxQP into long iterations.
-anchor_path: false
+# goal, which lie off the therapist's path (docs/psm.md); off plans every
+# reproduction along the therapist's own mean path.
+anchor_path: true
 # Where the expert timing targets come from: "progress" (the training
 # demonstrations' mean progress in normalised time, laid over their phase range in
 # their mean duration) or "phase" (the mean of their xdot^2(x) and u(x) at equal

@@ -30,7 +30,7 @@ map_timing_targets : bool, default True
     goal short of (or past) the training range gets the same motion over a
     shorter (longer) range in the same time, ``xdot^2 -> xdot^2 / k^2`` and
     ``u -> u / k`` at the matching phase ``x_0 + k (x - x_start)``.
-anchor_path : bool, default False
+anchor_path : bool, default True
     Move the expert path targets (position and direction with desired
     "expert") onto each reproduction's own start and goal
     (:meth:`~psmkit_plugins.psm.space.PSMSpace.with_path_anchors`).

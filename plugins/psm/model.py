@@ -89,7 +89,7 @@ class PhaseSpaceModel(TrajectoryModel):
         terminal_stiffness: float | None = None,
         verify_points: int = 200,
         map_timing_targets: bool = True,
-        anchor_path: bool = False,
+        anchor_path: bool = True,
         timing_targets: str = "progress",
         timing_blend: float = 0.05,
         handover_fraction: float = 0.005,
