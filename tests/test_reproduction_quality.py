@@ -1,6 +1,6 @@
 """With the defaults, the optimal PSM reproduces held-out correct demonstrations of the built-in
 people closer than the mean of the training demonstrations (both resampled to 100 points in
-normalised time), at 0.028 rad or better on average, and in the therapist's tempo: never more
+normalised time), under 0.025 rad on average in every exercise, and in the therapist's tempo: never more
 than 1.3x as long as the therapist would take (a simulated person's own tempo is up to 30 % off
 the therapist's, ``metadata["person_tempo"]``, the factor on the duration)."""
 
@@ -43,9 +43,10 @@ def reproductions(exercise: str) -> dict[str, np.ndarray]:
 @pytest.mark.parametrize("exercise", EXERCISES)
 def test_psm_reproduces_held_out_demonstrations_closer_than_the_training_mean(exercise):
     result = reproductions(exercise)
-    # measured (rad): psm 0.017-0.029 against the mean's 0.070-0.080
+    # measured (rad): psm 0.014-0.022 against the mean's 0.070-0.080 (0.017-0.029 without the
+    # path anchored on the new start and goal, anchor_path: false)
     assert np.mean(result["psm"]) < 0.9 * np.mean(result["mean"])
-    assert np.mean(result["psm"]) < 0.035
+    assert np.mean(result["psm"]) < 0.025
 
 
 @pytest.mark.parametrize("exercise", EXERCISES)
