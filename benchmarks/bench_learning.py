@@ -88,16 +88,27 @@ def _problem(exercise: str, registry):
     return problem, setup
 
 
-def _record_solves(problem) -> list[tuple[np.ndarray, int]]:
-    """Make ``problem`` record every (weights, demonstration) it solves for."""
-    calls: list[tuple[np.ndarray, int]] = []
-    original = problem.solve_params
+def _record_solves(problem) -> list[tuple[object, np.ndarray, int]]:
+    """Make ``problem`` record every (problem, weights, demonstration) it solves for, its
+    ``for_reproduction`` problems too (trajectory_matching solves in reproduction contexts)."""
+    calls: list[tuple[object, np.ndarray, int]] = []
 
-    def recording(weights, demo_index):
-        calls.append((np.array(weights, dtype=float), int(demo_index)))
-        return original(weights, demo_index)
+    def watch(target):
+        original, derive = target.solve_params, target.for_reproduction
 
-    problem.solve_params = recording
+        def recording(weights, demo_index):
+            calls.append((target, np.array(weights, dtype=float), int(demo_index)))
+            return original(weights, demo_index)
+
+        def deriving(*args, **kwargs):
+            other = derive(*args, **kwargs)
+            if other is not target and "solve_params" not in vars(other):
+                watch(other)
+            return other
+
+        target.solve_params, target.for_reproduction = recording, deriving
+
+    watch(problem)
     return calls
 
 
@@ -124,16 +135,17 @@ def _bare_solver(problem, demo_index: int):
     return solver, block, system
 
 
-def bare_replay(problem, calls: list[tuple[np.ndarray, int]]) -> dict:
+def bare_replay(calls: list[tuple[object, np.ndarray, int]]) -> dict:
     """Summed bare ProxQP solve time [s] of the recorded sequence (see the module docstring)."""
     from proxsuite import proxqp
 
-    solvers: dict[int, tuple] = {}
+    solvers: dict[tuple[int, int], tuple] = {}
     total, unsolved = 0.0, 0
     systems = []
-    for weights, d in calls:
+    for problem, weights, demo_index in calls:
+        d = (id(problem), demo_index)
         if d not in solvers:
-            solvers[d] = _bare_solver(problem, d) + (False,)
+            solvers[d] = _bare_solver(problem, demo_index) + (False,)
         systems.append((d, *solvers[d][2](weights)))
     for d, H, g in systems:
         solver, block, _, started = solvers[d]
@@ -177,7 +189,7 @@ def bench_learners(exercise: str, repeats: int, registry) -> dict:
             problem, _ = _problem(exercise, registry)
             calls = _record_solves(problem)
             registry.create("learner", name).learn(problem)
-            bare = bare_replay(problem, calls)
+            bare = bare_replay(calls)
             entry.update(
                 bare_solver_ms=1e3 * bare["bare_solver_s"],
                 bare_unsolved=bare["bare_unsolved"],

@@ -90,7 +90,8 @@ class PSMWeightProblem(WeightLearningProblem):
         self._expert_values: np.ndarray | None = None
         self._leave_one_out: np.ndarray | None = None
         self._qps: dict[int, tuple[FastQP | WeightedQP, np.ndarray]] = {}
-        self.solves = 0
+        self._solves = 0
+        self._derived: list[PSMWeightProblem] = []  # for_reproduction views, their solves counted here
 
     @property
     def expert_values(self) -> np.ndarray:
@@ -115,7 +116,13 @@ class PSMWeightProblem(WeightLearningProblem):
             return self
         other = PSMWeightProblem(self.model, self.pairs, self.demos, self.fast, "reproduction", leave_one_out)
         other._expert_values, other._leave_one_out = self._expert_values, self._leave_one_out
+        self._derived.append(other)
         return other
+
+    @property
+    def solves(self) -> int:
+        """Inner solves so far, those of its :meth:`for_reproduction` problems included."""
+        return self._solves + sum(other.solves for other in self._derived)
 
     def inner_model(self, demo_index: int) -> PhaseSpaceModel:
         """The model demonstration d's inner problem is posed with (the others' view when leaving one out)."""
@@ -240,7 +247,7 @@ class PSMWeightProblem(WeightLearningProblem):
     def solve_params(self, weights: np.ndarray, demo_index: int) -> np.ndarray:
         """The optimal PSM parameters ``p*_d`` for ``weights`` (shape (K,)), shape (P,)."""
         qp, index = self.qp(demo_index)
-        self.solves += 1
+        self._solves += 1
         if isinstance(qp, FastQP):
             return qp.solve_params(self._model_weights(weights, index))
         return qp.solve(self._model_weights(weights, index)).p
