@@ -279,7 +279,9 @@ def growth_case(n: int, s: int, learner: str) -> dict:
         "n": n, "s": s, "learner": learner, "P": trained.model.space.n_params, "K": len(problem.basis_names),
         "setup_s": setup, "qp_builds_s": builds, "learn_s": learn, "solves": problem.solves,
         "iterations": len(learned.record), "converged": bool(learned.converged),
-        "per_solve_ms": 1e3 * (learn - builds) / max(problem.solves, 1),
+        # builds included: the builds above were timed on another problem, with first-use costs
+        # (expert values, imports), and subtracting them could make this negative
+        "per_solve_ms": 1e3 * learn / max(problem.solves, 1),
     }
 
 
