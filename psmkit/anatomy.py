@@ -113,6 +113,8 @@ def demonstration_angles(demo: Demonstration) -> dict[str, np.ndarray]:
     angles = _ANGLES.get(demo)
     if angles is None:
         angles = humerothoracic(demo.q_smooth)
+        for series in angles.values():
+            series.setflags(write=False)  # cached: shared by every caller
         _ANGLES[demo] = angles
     return angles
 

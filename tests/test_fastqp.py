@@ -141,3 +141,29 @@ def test_a_block_proxqp_gives_up_on_goes_to_clarabel_and_stays_exact(problems, m
         assert abs(got.objective - expected.objective) <= 1e-6 * abs(expected.objective)
         assert np.abs(got.p - expected.p).max() <= 1e-5
     assert forced.proxqp_solves == 1 and forced.clarabel_solves == 2
+
+
+@pytest.mark.parametrize("n_eq", [0, 1])
+def test_clarabel_gives_proxqps_solution_and_multipliers(n_eq):
+    """On rows bounded above, below, on both sides and with equal bounds (np.inf for none): the same
+    x and the same signed multipliers (z > 0 where the upper bound holds, z < 0 the lower), which
+    the polish reads the active set from."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(3 + n_eq)
+    n = 5
+    fast = FastQP([(np.eye(n), np.ones(n))], [], n)
+    A = rng.normal(size=(n_eq, n))
+    C = rng.normal(size=(6, n))
+    lower = np.array([-np.inf, -0.1, -0.2, 0.0, -np.inf, -0.3])
+    upper = np.array([0.1, np.inf, 0.2, 0.0, np.inf, 0.3])
+    block = SimpleNamespace(A_eq=A, b_eq=np.zeros(n_eq), C=C,
+                            lower=np.clip(lower, -1e20, 1e20), upper=np.clip(upper, -1e20, 1e20))
+    Q = rng.normal(size=(n, n))
+    H, g = Q @ Q.T + np.eye(n), 5.0 * rng.normal(size=n)
+    fast._solvers.append(None)
+    x_prox, z_prox = fast._solve_proxqp(len(fast._solvers) - 1, block, H, g)
+    x_clar, z_clar = fast._solve_clarabel(block, H, g)
+    np.testing.assert_allclose(x_clar, x_prox, atol=1e-7)
+    np.testing.assert_allclose(z_clar, z_prox, atol=1e-6 * max(1.0, np.abs(z_prox).max()))
+    assert (np.abs(z_prox) > 1e-6).sum() >= 2 and (z_prox > 1e-6).any() and (z_prox < -1e-6).any()

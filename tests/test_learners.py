@@ -199,3 +199,16 @@ def test_learner_options_are_validated():
         registry.create("learner", "cutting_plane", tolerance=0.0)
     with pytest.raises(ConfigError, match="bound"):
         registry.create("learner", "trajectory_matching", bound=0.0)
+
+
+def test_a_reproduction_view_is_made_once_and_its_solves_count_on_the_problem():
+    _, problem = _problem("table1")
+    view = problem.for_reproduction(leave_one_out=True)
+    assert problem.for_reproduction(leave_one_out=True) is view  # its inner QPs are reused
+    assert problem.for_reproduction(leave_one_out=False) is not view
+    assert view.for_reproduction(leave_one_out=True) is view
+    before = problem.solves
+    psmkit.load_registry().create("learner", "trajectory_matching").learn(problem)
+    assert view.solves > 0 and problem.solves == before + view.solves
+    with pytest.raises(ValueError, match="read-only"):
+        problem.leave_one_out_values()[0, 0] = 1.0  # the cached values are shared

@@ -184,7 +184,8 @@ class PSMController:
     ----------
     plan : PSMPlan
     stiffness, damping : float
-        P and D of the phase-indexed feedback, per axis [1/s^2], [1/s].
+        P and D of the phase-indexed feedback, per axis [1/s^2], [1/s]; fixed at
+        construction (the per-segment tables fold them in: make a new controller to change them).
     goal : array, shape (n,), optional
         Pose the terminal law holds once the stopping profile has ended (default: the plan's end pose).
     terminal_stiffness : float, optional
@@ -498,8 +499,9 @@ def rollout(
     held acceleration. Stops once the terminal law holds the goal within
     ``settle_tolerance`` rad with every joint slower than ``rest_speed`` rad/s, or at ``max_time`` [s].
     ``push = (time, velocity change)`` applies an impulse, for disturbance tests.
-    A controller with a ``step(q, qd)`` on lists of floats is run in plain floats
-    (no array per step); any other callable ``(q, qd) -> qdd`` on arrays.
+    A ``vectorised`` controller (``step_array``) is run on arrays updated in place; one
+    with a ``step(q, qd)`` on lists of floats in plain floats (no array per step); any
+    other callable ``(q, qd) -> qdd`` on arrays.
 
     Returns t (T,), q, qd, qdd (T, n) and whether the arm settled at the goal.
     """
@@ -592,4 +594,6 @@ def _rollout_vectorised(controller, q0, qd0, dt, steps, settle_tolerance, rest_s
         q += qd * dt + qdd * half_dt2
         qd += qdd * dt
     count = k + 1
-    return np.arange(count) * dt, qs[:count], qds[:count], qdds[:count], settled
+    if count < steps + 1:  # settled early: keep only the rows used, not the buffers for max_time
+        qs, qds, qdds = qs[:count].copy(), qds[:count].copy(), qdds[:count].copy()
+    return np.arange(count) * dt, qs, qds, qdds, settled

@@ -39,6 +39,7 @@ P : parameters; K : bases; m : stacked rows of all ``L_k``.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -55,6 +56,8 @@ from psmkit.interfaces import LinearConstraints
 from psmkit.threads import one_blas_thread
 
 __all__ = ["FastQP", "QPBlock", "one_blas_thread"]
+
+log = logging.getLogger("psmkit.fastqp")
 
 #: Largest number of parameters for which the stacked map M is kept dense.
 DENSE_LIMIT = 500
@@ -551,7 +554,7 @@ class FastQP:
         InfeasibleError
             If the constraints cannot all hold.
         SolverError
-            If ProxQP does not converge.
+            If neither ProxQP nor, past its iteration limits, Clarabel solves a block.
         """
         weights = self._check(weights)
         if self._infeasible is not None:
@@ -817,9 +820,13 @@ class FastQP:
         ).solve()
         self.clarabel_solves += 1
         status = str(solution.status)
-        if "Infeasible" in status:
+        if status in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
             raise InfeasibleError(f"the constraints cannot all hold ({self._where()}); Clarabel: {status}")
-        if status not in ("Solved", "AlmostSolved"):
+        if status == "AlmostSolved":
+            # solved to Clarabel's reduced tolerances only; the polish that follows makes it exact
+            # when the active set it names is right
+            log.warning("Clarabel solved a block only to its reduced tolerances (%s)", self._where())
+        elif status != "Solved":
             raise SolverError(f"neither ProxQP ({PROXQP_MAX_ITER} iterations) nor Clarabel solved the QP ({self._where()}): {status}")
         multipliers = np.asarray(solution.z, dtype=float)[n_eq:]
         z = np.zeros(block.C.shape[0])

@@ -111,9 +111,17 @@ class PSMWeightProblem(WeightLearningProblem):
         return cls(model, [(model._family_of(k), b) for k, b in enumerate(model.bases)], demos, fast)
 
     def for_reproduction(self, leave_one_out: bool = False) -> PSMWeightProblem:
-        """The same bases and demonstrations with reproduction contexts (expert values shared)."""
-        if self.contexts == "reproduction" and self.leave_one_out == bool(leave_one_out):
+        """The same bases and demonstrations with reproduction contexts (expert values shared).
+
+        One view per ``leave_one_out`` value, made on first use and returned again, so learning
+        twice on a problem reuses its inner QPs; its inner solves count in :attr:`solves`.
+        """
+        leave_one_out = bool(leave_one_out)
+        if self.contexts == "reproduction" and self.leave_one_out == leave_one_out:
             return self
+        for other in self._derived:
+            if other.leave_one_out == leave_one_out:
+                return other
         other = PSMWeightProblem(self.model, self.pairs, self.demos, self.fast, "reproduction", leave_one_out)
         other._expert_values, other._leave_one_out = self._expert_values, self._leave_one_out
         self._derived.append(other)
@@ -175,6 +183,7 @@ class PSMWeightProblem(WeightLearningProblem):
                     [[space.segment_domain(self.pairs[k][1].segment, demo=demo)] for k in members],
                     breaks,
                 )
+        values.setflags(write=False)  # cached: shared by every caller
         self._leave_one_out = values
         return values
 
