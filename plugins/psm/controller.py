@@ -300,13 +300,34 @@ class PSMController:
         self._energy_start, self._U_start = float(plan.energy_start), float(plan._U_start)
         self._x_start, self._x_goal = float(plan.x_start), float(plan.x_goal)
 
-    def _track(self, q: Sequence[float], qd: Sequence[float], x_ref: float, speed: float | None, accel: float, offset: float) -> list[float]:
-        """Feedback around the path at ``x_ref`` moving at ``speed`` with ``accel`` (phase units).
+    def _target(self, x: float | None) -> tuple[float, float | None, float, float] | None:
+        """What the law tracks this call, ``(x_ref, speed, accel, offset)`` for :meth:`_track`, or
+        None once it holds the goal. ``x``: the phase of ``q`` (needed only before the hand-over,
+        None after it). Past the hand-over each call advances the stopping profile's clock."""
+        if not self.terminal:
+            if x < self.handover_phase:
+                at = x if x > self._x_start else self._x_start
+                return at, None, 0.0, x - at
+            self.terminal = True
+            self._start_profile(x)
+        s = self._calls_since_handover / self.control_rate
+        self._calls_since_handover += 1
+        if self.profile is not None and s < self.profile.duration:
+            return (*self.profile(s), 0.0)
+        return None
 
-        ``speed=None`` takes the plan's own timing at ``x_ref`` (the phase law);
-        ``offset`` moves the reference along the phase axis (a phase before the start).
+    def _reference(self, x_ref: float, speed: float | None, accel: float, x: float) -> tuple:
+        """The segment of ``x_ref`` and, for the cubic law, the scalars every joint shares; else its
+        ``tau`` and the reference's ``xdot^2``, speed and phase acceleration. ``speed=None`` takes
+        the plan's own timing at ``x_ref`` (the phase law); ``x`` is the reference's phase on the
+        axis (``x_ref`` plus an offset before the start).
+
+        The cubic scalars are P, P tau, P tau^2, P tau^3, alpha, alpha tau, alpha tau^2, E, E tau,
+        P x (``alpha = u + D xdot``), in the order of the per-segment coefficients:
+        ``qdd_i = q''_i E + q'_i alpha + P (q_p,i - q_i) - D qd_i``.
         """
-        c, w, U, u0, u1, polynomials = self._segments[bisect.bisect_right(self._cuts, x_ref)]
+        j = bisect.bisect_right(self._cuts, x_ref)
+        c, w, U, u0, u1, _ = self._segments[j]
         tau = (x_ref - c) / w
         if speed is None:
             # as PSMPlan.energy and PSMPlan.effort, in the same order of operations
@@ -317,20 +338,29 @@ class PSMController:
             accel = (1 - tau) * u0 + tau * u1
         else:
             energy = speed * speed
+        if not self._cubic:
+            return j, (tau, energy, speed, accel)
+        P = self.stiffness
+        alpha = accel + self.damping * speed
+        t2 = tau * tau
+        return j, (P, P * tau, P * t2, P * t2 * tau, alpha, alpha * tau, alpha * t2, energy, energy * tau, P * x)
+
+    def _track(self, q: Sequence[float], qd: Sequence[float], x_ref: float, speed: float | None, accel: float, offset: float) -> list[float]:
+        """Feedback around the path at ``x_ref`` moving at ``speed`` with ``accel`` (phase units), in
+        plain floats; ``offset`` moves the reference along the phase axis (a phase before the start)."""
+        x = x_ref + offset
+        j, scalars = self._reference(x_ref, speed, accel, x)
+        polynomials = self._segments[j][5]
         P, D = self.stiffness, self.damping
-        out = []
         if self._cubic:
-            # qdd_i = q''_i E + q'_i (u + D xdot) + P (q_p,i - q_i) - D qd_i, as one sum over
-            # scalars shared by every joint: E, E tau, alpha, alpha tau, ..., P tau^3, P x
-            alpha = accel + D * speed
-            t2 = tau * tau
-            e1, l1, l2 = energy * tau, alpha * tau, alpha * t2
-            p1, p2, p3, px = P * tau, P * t2, P * t2 * tau, P * (x_ref + offset)
+            _, p1, p2, p3, alpha, l1, l2, energy, e1, px = scalars
             return [
                 c0 * energy + c1 * e1 + b0 * alpha + b1 * l1 + b2 * l2
                 + a0 * P + a1 * p1 + a2 * p2 + a3 * p3 + axis * px - P * qi - D * qdi
                 for (a0, a1, a2, a3, b0, b1, b2, c0, c1, axis), qi, qdi in zip(polynomials, q, qd)
             ]
+        tau, energy, speed, accel = scalars
+        out = []
         for (value, slope, bend, axis), qi, qdi in zip(polynomials, q, qd):
             p = 0.0
             for coefficient in value:
@@ -342,51 +372,28 @@ class PSMController:
             for coefficient in bend:
                 d2p = d2p * tau + coefficient
             dp += axis
-            out.append(d2p * energy + dp * accel + P * (axis * (x_ref + offset) + p - qi) + D * (dp * speed - qdi))
+            out.append(d2p * energy + dp * accel + P * (axis * x + p - qi) + D * (dp * speed - qdi))
         return out
 
     def _track_array(self, q: np.ndarray, qd: np.ndarray, x_ref: float, speed: float | None, accel: float, offset: float) -> np.ndarray:
-        """:meth:`_track` of the cubic law on arrays: the scalars, then one matrix-vector product."""
-        j = bisect.bisect_right(self._cuts, x_ref)
-        c, w, U, u0, u1, _ = self._segments[j]
-        tau = (x_ref - c) / w
-        if speed is None:
-            integral = U + w * (u0 * tau + 0.5 * (u1 - u0) * tau * tau)
-            energy = self._energy_start + 2.0 * (integral - self._U_start)
-            energy = energy if energy > 0.0 else 0.0
-            speed = math.sqrt(energy)
-            accel = (1 - tau) * u0 + tau * u1
-        else:
-            energy = speed * speed
-        P = self.stiffness
-        alpha = accel + self.damping * speed
-        t2 = tau * tau
+        """:meth:`_track` of the cubic law on arrays: the shared scalars, then one matrix-vector product."""
+        j, scalars = self._reference(x_ref, speed, accel, x_ref + offset)
         buffer, n = self._buffer, self._n
-        buffer[:10] = (P, P * tau, P * t2, P * t2 * tau, alpha, alpha * tau, alpha * t2, energy, energy * tau, P * (x_ref + offset))
+        buffer[:10] = scalars
         buffer[10 : 10 + n] = q
         buffer[10 + n :] = qd
         return self._matrices[j] @ buffer
 
+    def step(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
+        """The command for joint positions ``q`` [rad] and speeds ``qd`` [rad/s], n floats each, as n floats [rad/s^2]."""
+        target = self._target(None if self.terminal else sum(map(operator.mul, q, self._axis)))
+        return self._hold_floats(q, qd) if target is None else self._track(q, qd, *target)
+
     def step_array(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """:meth:`step` on arrays of shape (n,) [rad, rad/s], returning (n,) [rad/s^2]: the path of
         :func:`rollout` and :meth:`__call__` for a ``vectorised`` controller."""
-        if not self.terminal:
-            x = float(q @ self._axis_array)
-            if x < self.handover_phase:
-                at = x if x > self._x_start else self._x_start
-                return self._track_array(q, qd, at, None, 0.0, x - at)
-            self.terminal = True
-            self._start_profile(x)
-        s = self._calls_since_handover / self.control_rate
-        self._calls_since_handover += 1
-        if self.profile is not None and s < self.profile.duration:
-            x_ref, speed, accel = self.profile(s)
-            return self._track_array(q, qd, x_ref, speed, accel, 0.0)
-        return self._hold(q, qd)
-
-    def _phase_command(self, q: Sequence[float], qd: Sequence[float], x: float) -> list[float]:
-        at = x if x > self._x_start else self._x_start
-        return self._track(q, qd, at, None, 0.0, x - at)
+        target = self._target(None if self.terminal else float(q @ self._axis_array))
+        return self._hold(q, qd) if target is None else self._track_array(q, qd, *target)
 
     def _start_profile(self, x: float) -> None:
         """Plan the stopping profile from the plan's state at the hand-over phase ``x``."""
@@ -402,27 +409,6 @@ class PSMController:
         target = np.clip(gain * (self.goal - q), -self.terminal_velocity, self.terminal_velocity)
         command = self.terminal_damping * (target - qd)
         return np.clip(command, -self.terminal_acceleration, self.terminal_acceleration)
-
-    def _profile_command(self, q: Sequence[float], qd: Sequence[float], s: float) -> list[float]:
-        x_ref, speed, accel = self.profile(s)
-        return self._track(q, qd, x_ref, speed, accel, 0.0)
-
-    def step(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
-        """The command for joint positions ``q`` [rad] and speeds ``qd`` [rad/s], n floats each, as n floats [rad/s^2]."""
-        if not self.terminal:
-            x = sum(map(operator.mul, q, self._axis))
-            if x < self.handover_phase:
-                return self._phase_command(q, qd, x)
-            self.terminal = True
-            self._start_profile(x)
-        return self._terminal(q, qd)
-
-    def _terminal(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
-        s = self._calls_since_handover / self.control_rate
-        self._calls_since_handover += 1
-        if self.profile is not None and s < self.profile.duration:
-            return self._profile_command(q, qd, s)
-        return self._hold_floats(q, qd)
 
     def _hold_floats(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
         """:meth:`_hold` in plain floats (the rollout spends most of its steps holding)."""
