@@ -2,6 +2,7 @@
 
     python benchmarks/real_sample_reproduction.py SAMPLE_ROOT [--movements m07 m08]
         [--subjects 1 2] [--methods GLOB ...] [--jobs 2] [--json out.json] [--write-docs]
+    python benchmarks/real_sample_reproduction.py SAMPLE_ROOT --across [--write-docs]
     python benchmarks/real_sample_reproduction.py --builtin
 
 A script, not a test. Protocol (UI-PRMD segmented recordings, every person as
@@ -33,8 +34,13 @@ repetition, weights averaged, run over the mean training duration) and
 normalised time, moved onto the new start and goal by the linear blend
 ``m(s) + (1 - s)(q_I - m(0)) + s (q_F - m(1))``, played over the mean duration).
 
+``--across``: across people instead. Each person in turn is the therapist (their first 3
+kept correct repetitions), and the model reproduces every kept correct repetition of
+every *other* person, from its own start to its own goal; methods: the default PSM, the
+same without ``anchor_path``, ``dmp``, ``gmm`` and the two references.
+
 ``--write-docs`` writes the per-movement and per-person tables into
-``docs/psm.md``. ``--builtin`` runs the same protocol on the built-in set
+``docs/psm.md`` (with ``--across``, its ``across-movements`` and ``across-people`` blocks). ``--builtin`` runs the same protocol on the built-in set
 (train on the therapist, reproduce every correct execution of every person).
 """
 
@@ -230,6 +236,26 @@ def real_tasks(root: str, movements, subjects, registry):
             yield f"{movement}/s{subject:02d}", [d.with_(label="therapist") for d in own[:3]], own[3:]
 
 
+def across_tasks(root: str, movements, registry):
+    """Per movement and therapist: their first 3 kept correct repetitions, every other person's kept correct ones."""
+    for movement in movements:
+        demos = psmkit.load_dataset("uiprmd", root=root, movement=movement, therapist_count=0, registry=registry)
+        correct = [d for d in demos if d.label == "correct"]
+        for subject in sorted({d.metadata["subject"] for d in correct}):
+            own = sorted((d for d in correct if d.metadata["subject"] == subject), key=lambda d: d.metadata["episode"])
+            if len(own) < 3:
+                print(f"  {movement} s{subject:02d}: fewer than 3 kept correct repetitions, not a therapist", file=sys.stderr)
+                continue
+            others = [d for d in correct if d.metadata["subject"] != subject]
+            yield f"{movement}/s{subject:02d}", [d.with_(label="therapist") for d in own[:3]], others
+
+
+def across_methods() -> list[str]:
+    """The rows of ``--across``: the default PSM with and without the anchored path, the baselines, the references."""
+    default = DEFAULTS["learner"]["name"]
+    return [default_row(), f"psm:{default} (unanchored path)", "dmp", "gmm", *REFERENCES]
+
+
 def builtin_tasks(registry):
     for exercise in EXERCISES:
         demos = psmkit.load_dataset("synthetic", exercise=exercise, registry=registry)
@@ -299,11 +325,11 @@ def movement_table(records: list[dict], names: list[str], columns: list[str], co
     return lines
 
 
-def person_table(records: list[dict], names: list[str]) -> list[str]:
+def person_table(records: list[dict], names: list[str], header: str = "movement / person") -> list[str]:
     """Markdown: rows movement/person, columns the chosen methods' mean RMSE, median duration ratio."""
     table = summary(records, lambda r: r["group"])
     groups = sorted({r["group"] for r in records})
-    lines = ["| movement / person | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    lines = [f"| {header} | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for group in groups:
         cells = []
         for name in names:
@@ -316,11 +342,14 @@ def person_table(records: list[dict], names: list[str]) -> list[str]:
     return lines
 
 
-def write_docs(movements: list[str], people: list[str]) -> None:
+def write_docs(movements: list[str], people: list[str], across: bool = False) -> None:
+    """The two tables into docs/psm.md: its blocks "movements" and "people", or "across-movements"
+    and "across-people"."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from docs_blocks import write_block
 
-    for block, lines in (("movements", movements), ("people", people)):
+    names = ("across-movements", "across-people") if across else ("movements", "people")
+    for block, lines in zip(names, (movements, people)):
         changed = write_block("docs/psm.md", "benchmarks/real_sample_reproduction.py", block, "\n".join(lines))
         print(f"docs/psm.md {block}: {'updated' if changed else 'unchanged'}")
 
@@ -332,6 +361,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--subjects", nargs="+", type=int, default=None)
     parser.add_argument("--methods", nargs="+", default=["*"], help="glob patterns of method names")
     parser.add_argument("--builtin", action="store_true", help="the built-in set instead of recordings")
+    parser.add_argument("--across", action="store_true", help="each person's model reproducing the other people")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--json", help="write every record here")
     parser.add_argument("--write-docs", action="store_true", help="write the tables into docs/psm.md")
@@ -341,9 +371,17 @@ def main(argv: list[str] | None = None) -> int:
     warnings.simplefilter("ignore")
     logging.getLogger("psmkit").setLevel(logging.ERROR)
     registry = psmkit.load_registry()
-    names = [n for n in methods() if any(fnmatch.fnmatch(n, p) for p in args.methods)]
+    if args.across and (args.builtin or args.subjects):
+        parser.error("--across takes every person of the recordings in turn (no --builtin, no --subjects)")
+    chosen = across_methods() if args.across and args.methods == ["*"] else [n for n in methods() if any(fnmatch.fnmatch(n, p) for p in args.methods)]
+    names = [n for n in methods() if n in chosen]
     began = time.perf_counter()
-    tasks = builtin_tasks(registry) if args.builtin else real_tasks(args.root, args.movements, args.subjects, registry)
+    if args.builtin:
+        tasks = builtin_tasks(registry)
+    elif args.across:
+        tasks = across_tasks(args.root, args.movements, registry)
+    else:
+        tasks = real_tasks(args.root, args.movements, args.subjects, registry)
     records = run(tasks, names, args.jobs)
     elapsed = time.perf_counter() - began
     if args.builtin:
@@ -352,10 +390,13 @@ def main(argv: list[str] | None = None) -> int:
         columns = [m for m in args.movements if any(r["group"].startswith(m) for r in records)]
         column_of = lambda r: r["group"].split("/")[0]  # noqa: E731
     movements = movement_table(records, names, columns, column_of)
-    people = person_table(records, [n for n in (default_row(), f"psm:{DEFAULTS['learner']['name']} (unanchored path)", "dmp", *REFERENCES) if n in names])
+    unanchored = f"psm:{DEFAULTS['learner']['name']} (unanchored path)"
+    shown = (default_row(), unanchored, "dmp", "gmm", *REFERENCES) if args.across else (default_row(), unanchored, "dmp", *REFERENCES)
+    people = person_table(records, [n for n in shown if n in names], "movement / therapist" if args.across else "movement / person")
     print("\nMean RMSE [rad] (ratio to mp_dmp / to mean), median (max) duration ratio, failures\n")
     print("\n".join(movements))
-    print("\nPer person: mean RMSE [rad], median duration ratio\n")
+    print("\nPer " + ("therapist (their model reproducing the other people)" if args.across else "person")
+          + ": mean RMSE [rad], median duration ratio\n")
     print("\n".join(people))
     failures = [r for r in records if "failure" in r and not r["method"].endswith(":paper")]
     if failures:
@@ -368,7 +409,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.write_docs:
         if args.builtin or args.subjects or len(columns) != len(MOVEMENTS) or args.methods != ["*"]:
             parser.error("--write-docs writes the full protocol: every movement, person and method of the recordings")
-        write_docs(movements, people)
+        write_docs(movements, people, args.across)
     return 0
 
 
